@@ -22,7 +22,8 @@ from threadpoolctl import threadpool_limits
 
 from .control import controlled, pendulum_control, phi_mr, phi_mr_shifted
 from .dofsets import DofTable, describe_dof
-from .eigen import BorderedShiftInvert, initial_shift, lowest_modes, rigid_subspace_eigenvalues, uses_dense
+from .eigen import (BorderedShiftInvert, initial_shift, lowest_modes, rigid_subspace_eigenvalues, uses_dense,
+                    uses_ggev)
 from .factor import choose_backend
 from .erd import (Bordered, RigidBodyMass, absolute_shapes, erd_form_addition, erd_transform,
                   free_rigid_motion, rigid_body_mass_properties, rigid_body_vectors, rigid_transfer,
@@ -216,18 +217,22 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
                  "stiffness_asymmetry": asym, "residual": residuals(erd_model, case.prestress)}
     n = K.shape[0]
     operator, phi_shared = None, False
-    if case.control and symmetric and not uses_dense(n, eigen.n_modes, eigen.method):
-        # one factorization of A_mm = K_mm - sigma M_mm serves phi_mr, the control and Lanczos
+    if case.control and not uses_dense(n, eigen.n_modes, eigen.method) and \
+            (symmetric or not uses_ggev(n, eigen.n_modes)):
+        # one factorization of A_mm = K_mm - sigma M_mm serves phi_mr, the control and the eigen solve
         sigma = initial_shift(None, eigen.shift_hz)
         with threadpool_limits(limits=1):
-            operator = BorderedShiftInvert(K, erd_model.M, sigma, choose_backend(eigen.backend))
+            operator = BorderedShiftInvert(K, erd_model.M, sigma, choose_backend(eigen.backend),
+                                           symmetric=symmetric)
             phi = phi_mr_shifted(K, operator.solve_mm, sigma)
             phi_shared = phi is not None
         if phi is None:       # K_mm not positive definite: factorize it directly; the shifted factor stays
             phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend)
     else:
         phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend)
-    lam_rr = rigid_subspace_eigenvalues(K, erd_model.M, phi) if symmetric else None
+    # Rayleigh-Ritz on the rigid subspace: bounds of the pendulum eigenvalues that place the shift (of the
+    # symmetric part, for a nonsymmetric K: there they only guide it)
+    lam_rr = rigid_subspace_eigenvalues(K, erd_model.M, phi)
     if case.control:
         ctrl = pendulum_control(K, phi, case.control_method)
         out["control"] = ctrl.to_dict()

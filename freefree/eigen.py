@@ -32,15 +32,18 @@ import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.optimize import linear_sum_assignment
 from threadpoolctl import threadpool_limits
 
 from .erd import Bordered
 from .errors import InputError, SolverError
-from .factor import choose_backend, factorize
+from .factor import check_memory, choose_backend, factorize
+from .krylov import block_krylov_schur
 
 TWO_PI = 2.0 * np.pi
 DENSE_MAX = 400           # ERD systems up to this size go to LAPACK (the crossover measured in benchmarks/)
-NONSYMMETRIC_DENSE_MAX = 4000
+GGEV_MAX = 200            # nonsymmetric systems up to this size: every pair by LAPACK ggev
+BLOCK_TOL = 1e-12         # relative Ritz residual at convergence of the block solver (tol = 0)
 
 
 @dataclass
@@ -75,43 +78,77 @@ def initial_shift(lambda_rr: np.ndarray | None, shift_hz: float) -> float:
 
 
 class BorderedShiftInvert:
-    """(K - sigma M)^-1 for a bordered ERD matrix, factorizing only A_mm (see module docstring)."""
+    """(K - sigma M)^-1 for a bordered ERD matrix, factorizing only A_mm (see module docstring); with
+    ``symmetric=False`` an LU of the nonsymmetric A_mm, whose transposed solves give A^-T as well:
 
-    def __init__(self, K: Bordered, M: Bordered, sigma: float, backend: str, _reuse=None):
+        A' = [[A_rr', A_mr'], [A_rm', A_mm']],   Z_t = A_mm^-T A_rm',   S_t = A_rr' - A_mr' Z_t = S'
+    """
+
+    def __init__(self, K: Bordered, M: Bordered, sigma: float, backend: str, _reuse=None,
+                 symmetric: bool = True):
         self.sigma = sigma
+        self.symmetric = symmetric
         self.A_rm = K.rm - sigma * M.rm
+        self.A_mr = K.mr - sigma * M.mr
         self.R = K.n_r
+        t0 = time.perf_counter()
         if _reuse is None:
-            self.factor = factorize(sp.csr_matrix(K.mm - sigma * M.mm), symmetric=True, backend=backend)
-            A_mr = K.mr - sigma * M.mr
-            self.Z = np.asarray(self.factor.solve(A_mr)).reshape(A_mr.shape)
+            self.factor = factorize(sp.csr_matrix(K.mm - sigma * M.mm), symmetric=symmetric, backend=backend)
+            self.Z = np.asarray(self.factor.solve(self.A_mr)).reshape(self.A_mr.shape)
         else:
             self.factor, self.Z = _reuse
+        self.factor_seconds = time.perf_counter() - t0 if _reuse is None else 0.0
         S = (K.rr - sigma * M.rr) - self.A_rm @ self.Z
-        self.S = 0.5 * (S + S.T)
-        w = np.linalg.eigvalsh(self.S)
-        self.n_negative = None if self.factor.n_negative is None else \
-            self.factor.n_negative + int(np.count_nonzero(w < 0))
-        if np.min(np.abs(w)) == 0:
+        self.S = 0.5 * (S + S.T) if symmetric else S
+        self.n_negative = None
+        if symmetric:
+            w = np.linalg.eigvalsh(self.S)
+            if self.factor.n_negative is not None:
+                self.n_negative = self.factor.n_negative + int(np.count_nonzero(w < 0))
+            singular = np.min(np.abs(w), initial=np.inf) == 0
+        else:
+            singular = self.R and np.linalg.matrix_rank(self.S) < self.R
+        if singular:
             raise SolverError("K - sigma M is singular at the shift")
         self.S_inv = np.linalg.inv(self.S)
-        self.n_solves = 0
+        self._Z_t = None
+        self.n_solves = 0           # right-hand sides solved (vectors, not blocks)
+        self.n_passes = 0           # passes over the factor (one per block of right-hand sides)
 
     def with_rr(self, K: Bordered, M: Bordered) -> "BorderedShiftInvert":
         """The operator of a matrix that differs only in K_rr (control): same factor of A_mm and same
         Z = A_mm^-1 A_mr; only the R x R Schur complement is new."""
-        return BorderedShiftInvert(K, M, self.sigma, self.factor.backend, _reuse=(self.factor, self.Z))
+        return BorderedShiftInvert(K, M, self.sigma, self.factor.backend, _reuse=(self.factor, self.Z),
+                                   symmetric=self.symmetric)
 
     def solve_mm(self, b: np.ndarray) -> np.ndarray:
         """(K_mm - sigma M_mm)^-1 b with the stored factor."""
         return np.asarray(self.factor.solve(b)).reshape(b.shape)
 
+    def _count(self, b: np.ndarray) -> None:
+        self.n_solves += 1 if b.ndim == 1 else b.shape[1]
+        self.n_passes += 1
+
     def solve(self, b: np.ndarray) -> np.ndarray:
-        self.n_solves += 1
+        """A^-1 b for a vector or a block of columns (one pass over the factor)."""
+        self._count(b)
         R = self.R
-        y_m = np.asarray(self.factor.solve(b[R:]))
+        y_m = np.asarray(self.factor.solve(b[R:])).reshape(b[R:].shape)
         x_r = self.S_inv @ (b[:R] - self.A_rm @ y_m)
         return np.concatenate([x_r, y_m - self.Z @ x_r])
+
+    def solve_transposed(self, b: np.ndarray) -> np.ndarray:
+        """A^-T b with the same factor (left modes of a nonsymmetric pencil)."""
+        if self.symmetric:
+            return self.solve(b)
+        if self._Z_t is None:
+            A_rm_t = np.ascontiguousarray(self.A_rm.T)
+            self._Z_t = np.asarray(self.factor.solve(A_rm_t, transpose=True)).reshape(A_rm_t.shape)
+        self._count(b)
+        R = self.R
+        y_m = np.asarray(self.factor.solve(b[R:], transpose=True)).reshape(b[R:].shape)
+        x_r = self.S_inv.T @ (b[:R] - self.A_mr.T @ y_m)
+        return np.concatenate([x_r, y_m - self._Z_t @ x_r])
 
 
 def _normalised(K: Bordered, M: Bordered, lam: np.ndarray, V: np.ndarray, sigma: float):
@@ -152,7 +189,9 @@ def _dense_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, max_tries: 
 
 
 def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: str, tol: float,
-                      max_tries: int, ncv: int | None, operator: "BorderedShiftInvert | None" = None):
+                      max_tries: int, settings: "KrylovSettings", operator: "BorderedShiftInvert | None" = None):
+    """Shift-invert on (K - sigma M)^-1 M, the shift lowered until the Sturm count finds no eigenvalue
+    below it. Returns (lambda, V, sigma, operator, tries, solver record)."""
     for attempt in range(max_tries):
         if operator is not None and attempt == 0:
             op, sigma = operator, operator.sigma
@@ -162,27 +201,91 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
             sigma = sigma - 2.0 * abs(sigma) - 1.0
             continue
         n = K.shape[0]
-        opinv = spla.LinearOperator((n, n), matvec=op.solve, dtype=float)
-        mop = spla.LinearOperator((n, n), matvec=M.matvec, dtype=float)
-        kop = spla.LinearOperator((n, n), matvec=K.matvec, dtype=float)
-        ncv_used = ncv or min(n - 1, max(2 * k + 1, k + 20))
-        v0 = np.random.default_rng(12345).standard_normal(n)  # reproducible start vector
-        try:
-            lam, V = spla.eigsh(kop, k=k, M=mop, sigma=sigma, OPinv=opinv, which="LM", tol=tol,
-                              ncv=ncv_used, v0=v0)
-        except spla.ArpackNoConvergence as exc:
-            raise SolverError(f"Lanczos did not converge: {exc}") from None
-        return lam, V, sigma, op, attempt, ncv_used
+        if settings.algorithm == "arpack":
+            lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol, settings.ncv)
+        else:
+            r = block_krylov_schur(lambda V: op.solve(M.matvec(V)), n, k, hermitian=True,
+                                   block=settings.block, tol=tol or BLOCK_TOL)
+            lam, V = refined_ritz(op, M, r.vectors)
+            record = {"library": "block Krylov-Schur shift-invert (freefree.krylov), bordered Schur solve",
+                      "tol": tol or BLOCK_TOL, **r.stats.to_dict()}
+        return lam, V, sigma, op, attempt, record
     raise SolverError(f"no shift below the lowest eigenvalue found after {max_tries} tries "
                       f"(last sigma {sigma:.4g})")
 
 
+def purified(solve, M: Bordered, X: np.ndarray) -> np.ndarray:
+    """X <- C X = (K - sigma M)^-1 M X, one more pass over the factor (Ericsson and Ruhe's purification):
+    it damps the round-off the orthogonalizations leave in every direction, which K, the stiffest
+    element's scale, would otherwise amplify in the residual K x - lambda M x. Scale is left to the caller."""
+    return np.asarray(solve(M.matvec(X)))
+
+
+def refined_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rayleigh-Ritz of C = (K - sigma M)^-1 M on span(X) in the M-inner product, where C is self-adjoint:
+
+        X' = C X,   G = X' M X,   H = X' M X',   H y = theta G y,   lambda = sigma + 1 / theta
+
+    returning lambda and the purified vectors X' y (Ericsson and Ruhe: one more pass over the factor damps
+    the round-off the orthogonalizations leave in every direction, which the stiffest element's scale would
+    otherwise amplify in the residual K x - lambda M x). The values are quadratic in the vectors' error
+    and free of the round-off eps ||K|| of a Rayleigh quotient of K; the vectors of a repeated eigenvalue
+    come out M-orthogonal (the mode table's effective masses need that)."""
+    MX = M.matvec(X)
+    Xp = np.asarray(op.solve(MX))
+    G = X.T @ MX
+    H = MX.T @ Xp
+    theta, Y = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    return op.sigma + 1.0 / theta, Xp @ Y
+
+
+def _arpack_symmetric(K: Bordered, M: Bordered, op: "BorderedShiftInvert", k: int, sigma: float, tol: float,
+                      ncv: int | None):
+    """ARPACK's implicitly restarted Lanczos (scipy eigsh), one vector per pass over the factor: the
+    reference the block solver is measured and tested against."""
+    n = K.shape[0]
+    t0 = time.perf_counter()
+    opinv = spla.LinearOperator((n, n), matvec=op.solve, dtype=float)
+    mop = spla.LinearOperator((n, n), matvec=M.matvec, dtype=float)
+    kop = spla.LinearOperator((n, n), matvec=K.matvec, dtype=float)
+    ncv_used = ncv or min(n - 1, max(2 * k + 1, k + 20))
+    v0 = np.random.default_rng(12345).standard_normal(n)  # reproducible start vector
+    try:
+        lam, V = spla.eigsh(kop, k=k, M=mop, sigma=sigma, OPinv=opinv, which="LM", tol=tol, ncv=ncv_used, v0=v0)
+    except spla.ArpackNoConvergence as exc:
+        raise SolverError(f"Lanczos did not converge: {exc}") from None
+    return lam, V, {"library": "ARPACK shift-invert (scipy eigsh), bordered Schur solve", "ncv": ncv_used,
+                    "tol": tol, "block_passes": op.n_passes, "solve_seconds": time.perf_counter() - t0}
+
+
+def _biorthonormal_left(Psi: np.ndarray, MV: np.ndarray, info: dict) -> np.ndarray | None:
+    """Left modes scaled so that Psi' M V = I. Within a repeated eigenvalue the left and right vectors of an
+    eigen solver need not be bi-orthogonal: Psi <- Psi G^-T, G = Psi' M V, makes them so. None (and a note
+    in ``info``) when G cannot be inverted (defective eigenvalues)."""
+    G = Psi.T @ MV
+    try:
+        d = np.abs(np.diag(G))
+        cond = np.linalg.cond(G / np.where(d > 0, d, 1.0)[None, :])       # scale-free: columns by the diagonal
+        if np.isfinite(cond) and cond < 1e10:
+            return Psi @ np.linalg.inv(G).T
+    except np.linalg.LinAlgError:
+        pass
+    info["left_vectors"] = "not bi-orthogonalisable (defective eigenvalues): no modal superposition"
+    return None
+
+
+def _mass_normalised(V: np.ndarray, MV: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    norms = np.sqrt(np.abs(np.einsum("ij,ij->j", V.conj(), MV)))
+    return V / norms, MV / norms
+
+
 def _dense_general(K: Bordered, M: Bordered, k: int, left: bool = True) -> EigenSolution:
-    """The general eigen problem K q = lambda M q (nonsymmetric K) with the left vectors psi (psi' K = lambda
-    psi' M), bi-orthonormalised on the kept modes: psi' M q = I (so psi' K q = Lambda), which a modal
-    superposition of the nonsymmetric system needs. Within a repeated eigenvalue the left and right vectors of
-    LAPACK need not be bi-orthogonal: psi <- psi G^-T, G = psi' M q, makes them so. ``left=False`` skips
-    them (about a quarter of the solve's time) when no modal superposition follows."""
+    """Every eigenpair of K q = lambda M q (nonsymmetric K) by LAPACK ggev, the k lowest by real part kept,
+    with the left vectors psi (psi' K = lambda psi' M), bi-orthonormalised on the kept modes: psi' M q = I
+    (so psi' K q = Lambda), which a modal superposition of the nonsymmetric system needs. ``left=False``
+    skips them (about a quarter of the solve's time) when no modal superposition follows."""
+    n = K.shape[0]
+    check_memory(8 * 2 * 4 * n * n, f"a dense general eigen solve of {n} DOF (LAPACK ggev)")
     Kd, Md = K.to_dense(), M.to_dense()
     if left:
         w, VL, V = la.eig(Kd, Md, left=True, right=True)
@@ -193,27 +296,87 @@ def _dense_general(K: Bordered, M: Bordered, k: int, left: bool = True) -> Eigen
     w, V = w[finite], V[:, finite]
     order = np.lexsort((w.imag, w.real))[:k]
     w, V = w[order], V[:, order]
-    norms = np.sqrt(np.abs(np.einsum("ij,ij->j", V.conj(), Md @ V)))
-    V = V / norms
+    V, MV = _mass_normalised(V, Md @ V)
     info = {"method": "dense-general", "library": "LAPACK ggev", "nonsymmetric": True}
     if not left:
         info["left_vectors"] = "not computed (no modal superposition asked for)"
         return EigenSolution(w, V, info, None)
     Psi = VL[:, finite][:, order].conj()
-    G = Psi.T @ Md @ V
-    try:
-        d = np.abs(np.diag(G))
-        cond = np.linalg.cond(G / np.where(d > 0, d, 1.0)[None, :])       # scale-free: columns by the diagonal
-        Psi = Psi @ np.linalg.inv(G).T if np.isfinite(cond) and cond < 1e10 else None
-    except np.linalg.LinAlgError:
-        Psi = None
-    if Psi is None:
-        info["left_vectors"] = "not bi-orthogonalisable (defective eigenvalues): no modal superposition"
-    return EigenSolution(w, V, info, Psi)
+    return EigenSolution(w, V, info, _biorthonormal_left(Psi, MV, info))
+
+
+def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backend: str, tol: float,
+                          left: bool, settings: "KrylovSettings", max_tries: int,
+                          operator: "BorderedShiftInvert | None" = None) -> EigenSolution:
+    """The lowest modes of a nonsymmetric pencil by block Krylov-Schur on C = (K - sigma M)^-1 M (one LU of
+    A_mm), nu = 1 / (lambda - sigma): the eigenvalues nearest sigma, which lies below the spectrum. A few
+    more than k are computed, so that the k lowest by real part are among them and a complex pair is not
+    cut. Left modes: the same on C_t = (K - sigma M)^-T M, whose eigenvalues are the same nu
+    (psi' (K - sigma M) nu = psi' M), by transposed solves with the same factor; each right mode is paired
+    with the left one of the same eigenvalue, then bi-orthonormalised. Complex pairs (flutter) are kept."""
+    n = K.shape[0]
+    want = min(k + max(2, k // 5), n - 2)
+    for attempt in range(max_tries):
+        try:
+            op = operator if (operator is not None and attempt == 0) else \
+                BorderedShiftInvert(K, M, sigma, backend, symmetric=False)
+        except SolverError:                   # singular at this shift: move it
+            sigma = sigma - 2.0 * abs(sigma) - 1.0
+            continue
+        sigma = op.sigma
+        break
+    else:
+        raise SolverError(f"K - sigma M stays singular after {max_tries} shifts (last sigma {sigma:.4g})")
+    tol = tol or BLOCK_TOL
+    right = block_krylov_schur(lambda V: op.solve(M.matvec(V)), n, want, hermitian=False,
+                               block=settings.block, tol=tol)
+    lam = sigma + 1.0 / right.values
+    order = np.lexsort((lam.imag, lam.real))[:k]
+    lam, V = lam[order], purified(op.solve, M, right.vectors[:, order])
+    V, MV = _mass_normalised(V, M.matvec(V))
+    info = {"method": "shift-invert-general", "nonsymmetric": True, "backend": op.factor.backend,
+            "library": "block Krylov-Schur shift-invert (freefree.krylov) on an LU, bordered Schur solve",
+            "factor_nnz": getattr(op.factor, "factor_nnz", None), "factor_seconds": op.factor_seconds,
+            "shift": sigma, "shift_retries": attempt, "tol": tol,
+            "right": right.stats.to_dict()}
+    if not left:
+        info["left_vectors"] = "not computed (no modal superposition asked for)"
+        info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
+        return EigenSolution(lam, V, info, None)
+    left_pairs = block_krylov_schur(lambda V: op.solve_transposed(M.matvec(V)), n, want, hermitian=False,
+                                    block=settings.block, tol=tol)
+    info["left"] = left_pairs.stats.to_dict()
+    info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
+    lam_left = sigma + 1.0 / left_pairs.values
+    # one left mode per right mode, nearest eigenvalues (a repeated eigenvalue gets distinct left modes)
+    _, pick = linear_sum_assignment(np.abs(lam[:, None] - lam_left[None, :]))
+    gap = np.abs(lam_left[pick] - lam) / np.maximum(np.abs(lam), abs(sigma))
+    if np.max(gap, initial=0.0) > 1e-6:
+        info["left_vectors"] = "the transposed solve did not return every eigenvalue: no modal superposition"
+        return EigenSolution(lam, V, info, None)
+    Psi = purified(op.solve_transposed, M, left_pairs.vectors[:, pick])
+    return EigenSolution(lam, V, info, _biorthonormal_left(Psi, MV, info))
+
+
+@dataclass
+class KrylovSettings:
+    """How the sparse solves run: ``algorithm`` "block" (block Krylov-Schur, the default) or "arpack" (scipy
+    eigsh, one vector per pass: the reference), the block size (None: chosen from the number of modes) and
+    ARPACK's ncv."""
+
+    algorithm: str = "block"
+    block: int | None = None
+    ncv: int | None = None
 
 
 def uses_dense(n: int, n_modes: int, method: str = "auto", dense_max: int = DENSE_MAX) -> bool:
     return method == "dense" or (method == "auto" and (n <= dense_max or n_modes >= n - 1))
+
+
+def uses_ggev(n: int, n_modes: int) -> bool:
+    """A nonsymmetric system small enough, or asked for enough of its modes, that every pair by LAPACK ggev
+    is the better buy than shift-invert."""
+    return n <= GGEV_MAX or 3 * n_modes >= n
 
 
 def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = True,
@@ -221,15 +384,18 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                  method: str = "auto", backend: str = "auto", tol: float = 0.0,
                  ncv: int | None = None, dense_max: int = DENSE_MAX, threads: int | None = 1,
                  max_tries: int = 8, operator: BorderedShiftInvert | None = None,
-                 left_vectors: bool = True) -> EigenSolution:
+                 left_vectors: bool = True, algorithm: str = "block", block: int | None = None) -> EigenSolution:
     """The ``n_modes`` lowest modes of the ERD system (K, M).
 
     ``lambda_rr`` (Rayleigh-Ritz eigenvalues of the rigid subspace) or ``shift`` set sigma; ``method`` is
     "auto", "dense" or "lanczos"; ``backend`` the sparse factorization ("auto": PARDISO if installed,
-    else SuperLU). ``threads`` limits the BLAS/MKL thread pools during the solve: ARPACK's small dense
-    products and the factor passes run faster on one thread (PERFORMANCE_NOTES.md). ``operator`` is a
-    shift-invert operator already factorized for this (K, M) (see :func:`controlled_operator`).
+    else SuperLU). ``threads`` limits the BLAS/MKL thread pools during the solve.
+    ``operator`` is a shift-invert operator already factorized for this (K, M).
     ``left_vectors``: a nonsymmetric K also gets its bi-orthonormal left modes (for a modal FRF).
+    ``algorithm``: "block" (block Krylov-Schur, ``block`` vectors per pass) or "arpack" (eigsh, symmetric only).
+
+    A nonsymmetric K (follower prestress) is solved by shift-invert on one LU (sparse, or dense with
+    method "dense"), or by LAPACK ggev when the system is small or most of its modes are asked for.
     """
     n = K.shape[0]
     if n_modes < 1:
@@ -238,16 +404,22 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
         raise InputError(f"eigen.n_modes = {n_modes} is more than the {n} DOF of the ERD system")
     if method not in ("auto", "dense", "lanczos"):
         raise InputError(f"eigen.method: expected auto, dense or lanczos, got {method!r}")
+    if algorithm not in ("block", "arpack"):
+        raise InputError(f"eigen algorithm: expected block or arpack, got {algorithm!r}")
+    settings = KrylovSettings(algorithm, block, ncv)
     t0 = time.perf_counter()
-    if not symmetric:
-        if n > NONSYMMETRIC_DENSE_MAX:
-            raise InputError(f"the stiffness is nonsymmetric (follower correction of an open structure) and "
-                             f"the ERD system has {n} DOF: a general (complex) eigen solve is done only up to "
-                             f"{NONSYMMETRIC_DENSE_MAX} DOF; it is never symmetrised silently")
-        sol = _dense_general(K, M, n_modes, left=left_vectors)
-        sol.solver["seconds"] = time.perf_counter() - t0
-        return sol
     sigma = initial_shift(lambda_rr, shift_hz) if shift is None else float(shift)
+    if not symmetric:
+        with threadpool_limits(limits=threads):
+            if uses_ggev(n, n_modes):
+                sol = _dense_general(K, M, n_modes, left=left_vectors)
+            else:
+                name = "dense" if uses_dense(n, n_modes, method, dense_max) else choose_backend(backend)
+                sol = _general_shift_invert(K, M, n_modes, sigma, name, tol, left_vectors, settings, max_tries,
+                                            operator)
+        sol.solver["seconds"] = time.perf_counter() - t0
+        sol.solver["threads"] = threads
+        return sol
     use_dense = uses_dense(n, n_modes, method, dense_max)
     if not use_dense and n_modes >= n - 1:
         raise InputError(f"eigen.n_modes = {n_modes}: Lanczos needs n_modes < {n - 1}; use method 'dense'")
@@ -258,11 +430,11 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                     "n_negative_pivots": 0}
         else:
             name = choose_backend(backend)
-            lam, V, sigma_used, op, tries, ncv_used = _sparse_symmetric(K, M, n_modes, sigma, name, tol,
-                                                                  max_tries, ncv, operator)
-            info = {"method": "lanczos", "library": "ARPACK shift-invert (scipy eigsh), bordered Schur solve",
-                    "backend": name, "n_negative_pivots": op.n_negative, "factor_nnz": op.factor.factor_nnz,
-                    "ncv": ncv_used, "tol": tol, "operator_solves": op.n_solves}
+            lam, V, sigma_used, op, tries, record = _sparse_symmetric(K, M, n_modes, sigma, name, tol,
+                                                                      max_tries, settings, operator)
+            info = {"method": "lanczos", "backend": name, "n_negative_pivots": op.n_negative,
+                    "factor_nnz": op.factor.factor_nnz, "factor_seconds": op.factor_seconds, **record,
+                    "block_passes": op.n_passes, "operator_solves": op.n_solves}
     lam, V, residual = _normalised(K, M, lam, V, sigma_used)
     info.update({"shift": sigma_used, "shift_retries": tries, "max_relative_residual": residual,
                  "threads": threads, "seconds": time.perf_counter() - t0,

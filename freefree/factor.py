@@ -29,6 +29,8 @@ import scipy.sparse.linalg as spla
 
 from .errors import SolverError
 
+# SuperLU's factor is at least this many times the matrix's entries (12 bytes each) before it is tried
+SUPERLU_FILL_GUESS = 4
 # factors with more stored entries than this do not have their U diagonal extracted for the inertia
 SUPERLU_INERTIA_MAX_NNZ = 30_000_000
 
@@ -37,7 +39,7 @@ class Factor(Protocol):
     backend: str
     n_negative: int | None     # number of negative pivots (inertia) when the backend reports it
 
-    def solve(self, b: np.ndarray) -> np.ndarray: ...
+    def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray: ...
 
 
 def pardiso_available() -> bool:
@@ -124,7 +126,12 @@ class PardisoFactor:
         self._iparm[17] = -1    # report nnz(factor)
         self._perm = np.zeros(0, dtype=np.int32)
         weakref.finalize(self, PardisoFactor._release, self._fn, self._pt, self.mtype)
-        self._call(12, np.zeros((self.n, 1), dtype=self.dtype))
+        dummy = np.zeros((self.n, 1), dtype=self.dtype)
+        self._call(11, dummy)                    # ordering and symbolic factorization
+        # peak memory of the factorization in KB: max(iparm(15), iparm(16) + iparm(17))
+        check_memory(1024 * max(int(self._iparm[14]), int(self._iparm[15]) + int(self._iparm[16])),
+                     f"the PARDISO factor of a {self.n} x {self.n} sparse matrix")
+        self._call(22, dummy)
         self.n_negative = int(self._iparm[22]) if self.mtype == -2 else None
         self.n_perturbed = int(self._iparm[13])
         self.factor_nnz = int(self._iparm[17])
@@ -149,8 +156,15 @@ class PardisoFactor:
                               "(-4: zero pivot, the matrix is singular; -2: out of memory)")
         return x
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(self._call(33, b))
+    def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
+        """A^-1 b, or A^-T b with ``transpose`` (the same factor: iparm(12) = 2)."""
+        if not transpose or self.mtype in (-2, 6):
+            return np.ascontiguousarray(self._call(33, b))
+        self._iparm[11] = 2
+        try:
+            return np.ascontiguousarray(self._call(33, b))
+        finally:
+            self._iparm[11] = 0
 
     @staticmethod
     def _release(fn, pt, mtype):
@@ -175,6 +189,8 @@ class SuperLUFactor:
     def __init__(self, A: sp.spmatrix, symmetric: bool):
         A = sp.csc_matrix(A, dtype=float)
         try:
+            check_memory(SUPERLU_FILL_GUESS * 12 * A.nnz, f"the SuperLU factor of a {A.shape[0]} x "
+                         f"{A.shape[1]} sparse matrix with {A.nnz} entries (a guess of its fill)")
             if symmetric:
                 self._lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                      options={"SymmetricMode": True})
@@ -182,6 +198,9 @@ class SuperLUFactor:
                 self._lu = spla.splu(A)
         except RuntimeError as exc:
             raise SolverError(f"SuperLU: {exc} (the matrix is singular)") from None
+        except MemoryError:
+            raise SolverError(f"the SuperLU factor of a {A.shape[0]} x {A.shape[1]} sparse matrix does not fit "
+                              f"in memory ({available_memory() / 2**30:.1f} GiB available)") from None
         self.factor_nnz = int(self._lu.nnz)
         self.n_negative = None
         if symmetric and self._lu.nnz <= SUPERLU_INERTIA_MAX_NNZ and \
@@ -189,8 +208,8 @@ class SuperLUFactor:
             d = self._lu.U.diagonal()
             self.n_negative = int(np.count_nonzero(d < 0))
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        return self._lu.solve(np.asarray(b, dtype=float))
+    def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
+        return self._lu.solve(np.asarray(b, dtype=float), trans="T" if transpose else "N")
 
 
 class DenseFactor:
@@ -199,6 +218,7 @@ class DenseFactor:
     backend = "dense"
 
     def __init__(self, A: np.ndarray, symmetric: bool):
+        check_memory(8 * 2 * np.size(A), f"a dense {np.shape(A)[0]} x {np.shape(A)[1]} factorization")
         A = np.asarray(A, dtype=float)
         self.factor_nnz = A.size
         self._chol = None
@@ -216,10 +236,33 @@ class DenseFactor:
         if np.any(np.diag(self._lu[0]) == 0):
             raise SolverError("dense LU: the matrix is singular")
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
+    def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
         if self._chol is not None:
             return la.cho_solve(self._chol, b, check_finite=False)
-        return la.lu_solve(self._lu, b, check_finite=False)
+        return la.lu_solve(self._lu, b, trans=1 if transpose else 0, check_finite=False)
+
+
+def available_memory() -> int:
+    """Bytes of physical memory available now (Linux: MemAvailable; elsewhere the free pages)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
+
+
+def check_memory(needed: int, what: str) -> None:
+    """SolverError naming the size when ``needed`` bytes will not fit in the memory available."""
+    have = available_memory()
+    if needed > have:
+        raise SolverError(f"{what} needs about {needed / 2**30:.1f} GiB, more than the {have / 2**30:.1f} GiB of "
+                          "memory available: the model is too large for this machine")
 
 
 def choose_backend(requested: str = "auto") -> str:

@@ -128,14 +128,6 @@ def test_modes_are_typed_fluid_or_structural_by_kinetic_energy():
     assert all(m["fluid_energy_fraction"] < 0.1 for m in r["modes"][3:])
 
 
-def test_nonsymmetric_stiffness_beyond_the_dense_limit_is_refused(paper_model, monkeypatch):
-    import freefree.eigen as eigen_module
-    em = prepare(paper_model, ErdSettings((0, 0, 0), (2, 6), ENDS))
-    monkeypatch.setattr(eigen_module, "NONSYMMETRIC_DENSE_MAX", 10)
-    with pytest.raises(InputError, match="nonsymmetric .* never symmetrised silently"):
-        analyse_case(em, CaseSpec("f", ["dead", "follower_correction"], False), EigenSettings(n_modes=4))
-
-
 @pytest.mark.parametrize("dense", [("mass",), ("mass", "stiffness", "kg")])
 def test_dense_and_mixed_inputs_go_through_every_path(dense):
     """An .npy (dense) matrix beside .mtx (sparse) ones, or all dense, on the dense and the Lanczos path."""

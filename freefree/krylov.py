@@ -1,0 +1,251 @@
+"""Block Krylov-Schur: the largest eigenvalues of an operator C applied to blocks of vectors.
+
+Shift-invert turns the lowest modes of K q = lambda M q into the largest eigenvalues nu of
+
+    C = (K - sigma M)^-1 M,     nu = 1 / (lambda - sigma)
+
+and every application of C is a pass over the factor of K - sigma M. A pass streams the whole factor from
+memory, and a block of b vectors costs little more than one vector (the pass is memory-bound), so this
+solver applies C to blocks of b vectors: ``block_passes`` passes instead of ARPACK's one per vector.
+
+Method (Stewart's Krylov-Schur, block form). An orthonormal basis Q and a projected matrix H satisfy
+
+    C Q_j = Q_j H_j + V E_j'        (V: the next block, orthogonal to Q_j)
+
+Each expansion applies C to the last block, orthogonalizes the result against the whole basis (classical
+Gram-Schmidt twice) and orthonormalizes it within the block (Householder QR); the coefficients fill H.
+The Euclidean inner product is used for a symmetric pencil too: C is self-adjoint only in the M-inner
+product and only to the accuracy of the solves, and an M-orthonormalization of blocks whose columns are
+nearly dependent (they are, when the spectrum is wide) loses the Krylov relation; Householder QR does not.
+After each block the Ritz pairs (theta, Q y) of H are tested: the residual of a pair is
+||C Q y - theta Q y|| = ||[H y - theta y; E_j' y]||. When the basis is full (m vectors) and the wanted k
+have not converged, it is cut to the l best Schur vectors (a real Schur form of H ordered so that they
+come first, which keeps complex pairs together) and expanded again from V:
+
+    C (Q Y_l) = (Q Y_l) T_l + V (E' Y_l)
+
+Converged when the residual is at most tol |theta_i| (or the round-off floor 100 eps |theta_1|) for each
+of the k wanted pairs.
+
+Example: the 3 lowest eigenvalues lambda = 1, 2, 3 of diag(1..200) by shift-invert about sigma = 0
+(C = diag(1 / lambda)), in blocks of 4:
+
+>>> import numpy as np
+>>> lam = np.arange(1.0, 201.0)
+>>> r = block_krylov_schur(lambda V: V / lam[:, None], 200, 3, block=4, hermitian=True)
+>>> np.round(1.0 / r.values, 10).tolist(), r.stats.block_passes < 20
+([1.0, 2.0, 3.0], True)
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.linalg as la
+
+from .errors import SolverError
+
+# apply(V) -> C V for a block V (n x b)
+Apply = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class KrylovStats:
+    """What the solve cost: the passes over the factor and the time in them and in orthogonalization."""
+
+    block_size: int
+    basis_size: int
+    block_passes: int
+    restarts: int
+    solve_seconds: float
+    orthogonalization_seconds: float
+    converged: int
+    max_residual: float
+
+    def to_dict(self) -> dict:
+        return {"block_size": self.block_size, "basis_size": self.basis_size, "block_passes": self.block_passes,
+                "restarts": self.restarts, "solve_seconds": self.solve_seconds,
+                "orthogonalization_seconds": self.orthogonalization_seconds, "converged": self.converged,
+                "max_ritz_residual": self.max_residual}
+
+
+@dataclass
+class RitzPairs:
+    """The k wanted eigenpairs of C, largest |theta| first; vectors of unit 2-norm (complex where theta is)."""
+
+    values: np.ndarray
+    vectors: np.ndarray
+    residuals: np.ndarray
+    stats: KrylovStats
+
+
+def default_block_size(k: int) -> int:
+    """Wide enough for a six-fold rigid-body eigenvalue and to make a pass serve many vectors."""
+    return int(min(16, max(8, -(-k // 3))))
+
+
+class _Basis:
+    """An orthonormal basis Q (n x cap), grown a block at a time by block Gram-Schmidt."""
+
+    def __init__(self, n: int, cap: int):
+        self.Q = np.empty((n, cap), order="F")
+        self.size = 0
+
+    def _project_out(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """W - Q (Q' W), twice (classical Gram-Schmidt with reorthogonalization); the coefficients too."""
+        j = self.size
+        h = np.zeros((j, W.shape[1]))
+        if j:
+            Q = self.Q[:, :j]
+            for _ in range(2):
+                c = Q.T @ W
+                W = W - Q @ c
+                h += c
+        return W, h
+
+    def append(self, W: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Orthogonalize W against the basis and append it as an orthonormal block V: W = Q h + V R.
+
+        Within the block, Householder QR (backward stable: the relation holds to round-off however
+        ill-conditioned the block, as blocks of a shift-inverted operator with a wide spectrum are). A
+        direction at round-off of the block's size is lost (the Krylov space closed there): a random vector
+        orthogonal to the basis takes its place, with a zero row in R."""
+        b = W.shape[1]
+        floor = 1e-13 * max(float(np.max(np.linalg.norm(W, axis=0), initial=0.0)), np.finfo(float).tiny)
+        W, h = self._project_out(W)
+        V, R = la.qr(W, mode="economic")
+        weak = np.abs(np.diag(R)) < 1e-3 * max(float(np.abs(R).max(initial=0.0)), floor)
+        if weak.any():            # small directions: orthogonal to Q only to eps / |R_ii|; once more
+            V, c = self._project_out(V)
+            V, R2 = la.qr(V, mode="economic")
+            h += c @ R
+            R = R2 @ R
+        lost = np.abs(np.diag(R)) <= floor
+        if lost.any():
+            R[lost, :] = 0.0
+            X = rng.standard_normal((W.shape[0], int(lost.sum())))
+            self.Q[:, self.size:self.size + b] = V
+            keep = self.size + np.flatnonzero(~lost)
+            for _ in range(2):
+                Q = np.hstack([self.Q[:, :self.size], self.Q[:, keep]])
+                X = X - Q @ (Q.T @ X)
+            V[:, lost] = np.linalg.qr(X)[0]
+        self.Q[:, self.size:self.size + b] = V
+        self.size += b
+        return h, R
+
+
+def block_krylov_schur(apply: Apply, n: int, k: int, *, hermitian: bool, block: int | None = None, basis_size: int | None = None, tol: float = 1e-10,
+                       max_restarts: int = 200, seed: int = 12345) -> RitzPairs:
+    """The k eigenvalues of largest modulus of C (``apply``) and their vectors.
+
+    Parameters
+    ----------
+    apply : C applied to a block of vectors, ``apply(V)``.
+    n, k : operator size and number of eigenpairs wanted (k < n).
+    hermitian : C is self-adjoint in some inner product (C = (K - sigma M)^-1 M with K, M symmetric):
+        its eigenvalues are real, and are returned as such.
+    block : vectors per pass (default :func:`default_block_size`).
+    basis_size : basis vectors before a restart (default about 2.5 k, at least k + 3 blocks).
+    tol : relative residual ||C x - theta x|| / |theta| at convergence.
+    """
+    if not 1 <= k < n:
+        raise SolverError(f"block Krylov-Schur: need 1 <= k < n, got k = {k}, n = {n}")
+    b = min(block or default_block_size(k), max(1, (n - k) // 3) if n > k + 3 else 1)
+    m = basis_size or max(3 * k, k + 4 * b)
+    m = max(min(m, n - b), min(k + b, n - b))
+    if m < k + 1:
+        raise SolverError(f"block Krylov-Schur: the operator ({n}) is too small for {k} modes; use the dense path")
+    rng = np.random.default_rng(seed)
+    basis = _Basis(n, m + b)
+    H = np.zeros((m + b, m + b))
+    basis.append(rng.standard_normal((n, b)), rng)
+    filled = 0                      # columns of H known (basis vectors whose images C q are in the relation)
+    passes = restarts = 0
+    t_solve = t_orth = 0.0
+    while True:
+        j = basis.size
+        cols = slice(filled, filled + b)
+        t0 = time.perf_counter()
+        W = np.asarray(apply(basis.Q[:, cols]), dtype=float)
+        t1 = time.perf_counter()
+        passes += 1
+        h, R = basis.append(W, rng)
+        H[:j, cols] = h
+        H[j:j + b, cols] = R
+        filled += b
+        p = filled                     # the projected problem is H[:p, :p]; the next block is Q[:, p:p+b]
+        if p < k:
+            t_orth += time.perf_counter() - t1
+            t_solve += t1 - t0
+            continue
+        theta, Y = _ritz(H[:p, :p], hermitian)
+        # ||C Q y - theta Q y|| = ||[H y - theta y; E y]|| (Q orthonormal; H y = theta y but in clusters)
+        res = np.linalg.norm(np.vstack([H[:p, :p] @ Y - Y * theta, H[p:p + b, :p] @ Y]), axis=0)
+        # the round-off floor: no residual falls below about eps ||C|| = eps |theta_1|
+        floor = 100 * np.finfo(float).eps * abs(theta[0])
+        rel = res[:k] / np.abs(theta[:k])
+        n_ok = int(np.count_nonzero(res[:k] <= np.maximum(tol * np.abs(theta[:k]), floor)))
+        t_orth += time.perf_counter() - t1
+        t_solve += t1 - t0
+        if n_ok == k:
+            stats = KrylovStats(b, m, passes, restarts, t_solve, t_orth, n_ok, float(np.max(rel)))
+            return RitzPairs(theta[:k], basis.Q[:, :p] @ Y[:, :k], res[:k], stats)
+        if filled + b <= m:
+            continue
+        if restarts >= max_restarts:
+            raise SolverError(f"block Krylov-Schur did not converge: {n_ok} of {k} eigenpairs after "
+                              f"{restarts} restarts (largest relative residual {float(np.max(rel)):.1e})")
+        l = min(max(k + n_ok // 2, (k + m) // 2), m - b)
+        t1 = time.perf_counter()
+        filled = _restart(basis, H, p, b, l, theta)
+        t_orth += time.perf_counter() - t1
+        restarts += 1
+
+
+def _ritz(Hp: np.ndarray, hermitian: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Ritz values of the projected matrix, largest modulus first, and unit eigenvectors.
+
+    H is not symmetrized even when C is self-adjoint: the computed operator is so only to the accuracy of
+    the solves, and the eigenvectors of the symmetric part would not satisfy the Krylov relation (their
+    true residual is that asymmetry, far above the tolerance for the smaller Ritz values). In the
+    self-adjoint case the values are real to that accuracy: a near-double eigenvalue that comes out as a
+    complex pair gives the real and imaginary parts of its vector (both span its invariant subspace)."""
+    theta, Y = la.eig(Hp)
+    if hermitian:
+        Y = Y.copy()
+        i = 0
+        while i < theta.size:
+            if theta[i].imag > 0 and i + 1 < theta.size and theta[i + 1] == np.conj(theta[i]):
+                y = Y[:, i].copy()
+                Y[:, i], Y[:, i + 1] = y.real, y.imag
+                i += 2
+            else:
+                i += 1
+        theta, Y = theta.real, Y.real
+    Y = Y / np.linalg.norm(Y, axis=0)
+    order = np.argsort(-np.abs(theta), kind="stable")
+    return theta[order], Y[:, order]
+
+
+def _restart(basis: _Basis, H: np.ndarray, p: int, b: int, l: int, theta: np.ndarray) -> int:
+    """Cut the basis to the l best Ritz directions and the next block V (Krylov-Schur); returns the new
+    number of known columns of H."""
+    E = H[p:p + b, :p].copy()
+    # real Schur form with the l largest |theta| first (a complex pair stays together)
+    cut = np.sort(np.abs(theta))[::-1][l - 1]
+    T_full, Z_full, sdim = la.schur(H[:p, :p], output="real",
+                                    sort=lambda re, im: np.hypot(re, im) >= cut * (1 - 1e-12))
+    l = min(int(sdim), p - b) if sdim else l
+    Z, T = Z_full[:, :l], T_full[:l, :l]
+    Q = basis.Q
+    V = Q[:, p:p + b].copy()
+    Q[:, :l] = Q[:, :p] @ Z
+    Q[:, l:l + b] = V
+    basis.size = l + b
+    H[:] = 0.0
+    H[:l, :l] = T
+    H[l:l + b, :l] = E @ Z
+    return l
