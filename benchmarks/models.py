@@ -47,6 +47,7 @@ import scipy.sparse as sp
 
 __all__ = [
     "SolidModel",
+    "end_faces",
     "hex_block",
     "hex_block_for_dofs",
     "hex8_element_matrices",
@@ -320,3 +321,18 @@ if __name__ == "__main__":
         print(f"{target:>8} {str(m.shape):>16} {m.K.shape[0]:>8} {m.K.nnz:>11} {m.M.nnz:>10} "
               f"{m.KG.nnz:>10} {mb:>11.1f} {dt:>8.2f} {rss:>12.0f}")
         del m
+
+
+def end_faces(solid: SolidModel) -> np.ndarray:
+    """The element faces on z = 0 and z = Lz as node-index quads (0-based, into the node list
+    ``solid.xyz[::3]``), counter-clockwise seen from outside: where end pressures act."""
+    nx, ny, nz = solid.shape
+    px, py = nx + 1, ny + 1
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
+    i, j = i.ravel(), j.ravel()
+
+    def quads(k):
+        base = i + px * (j + py * k)
+        return np.column_stack([base, base + 1, base + 1 + px, base + px])
+
+    return np.vstack([quads(nz), quads(0)[:, ::-1]])

@@ -66,9 +66,12 @@ class EigenSettings:
     backend: str = "auto"           # auto | pardiso | superlu
     shift_hz: float = 1.0           # sigma = 1.25 min(lambda_RR, 0) - (2 pi shift_hz)^2
     rigid_tol_hz: float = 1e-3      # below this a mode is rigid
-    tol: float = 0.0                # ARPACK tolerance (0: machine precision)
+    tol: float = 0.0                # relative Ritz residual at convergence (0: the solver's default)
     shape_dofs: Sequence[Sequence[int]] = ()  # absolute mode shapes xbar = T q at these DOF
     left_vectors: bool = True       # nonsymmetric cases: the left modes too (a modal FRF needs them)
+    algorithm: str = "block"        # block (block Krylov-Schur) | arpack (eigsh, the reference)
+    block_size: int | None = None   # vectors per pass over the factor (None: from n_modes)
+    threads: int | None = 1         # BLAS/MKL threads during the solve
 
 
 @dataclass
@@ -243,7 +246,8 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
     out["rigid_subspace_eigenvalues"] = None if lam_rr is None else lam_rr.tolist()
     sol = lowest_modes(K, erd_model.M, eigen.n_modes, symmetric=symmetric, lambda_rr=lam_rr,
                        shift_hz=eigen.shift_hz, method=eigen.method, backend=eigen.backend, tol=eigen.tol,
-                       operator=operator, left_vectors=eigen.left_vectors)
+                       operator=operator, left_vectors=eigen.left_vectors, algorithm=eigen.algorithm,
+                       block=eigen.block_size, threads=eigen.threads)
     # the shifted factor (one more per shift retry), plus a direct one of K_mm unless phi_mr came from it
     sol.solver["factorizations"] = 1 + int(sol.solver.get("shift_retries", 0)) + (0 if phi_shared else 1)
     fluid = fluid_fractions(erd_model, sol.vectors)

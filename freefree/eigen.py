@@ -130,7 +130,10 @@ class BorderedShiftInvert:
         self.n_passes += 1
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        """A^-1 b for a vector or a block of columns (one pass over the factor)."""
+        """A^-1 b for a vector or a block of columns (one pass over the factor; a complex b in one pass
+        with its real and imaginary parts side by side)."""
+        if np.iscomplexobj(b):
+            return _complex_by_parts(self.solve, b)
         self._count(b)
         R = self.R
         y_m = np.asarray(self.factor.solve(b[R:])).reshape(b[R:].shape)
@@ -141,6 +144,8 @@ class BorderedShiftInvert:
         """A^-T b with the same factor (left modes of a nonsymmetric pencil)."""
         if self.symmetric:
             return self.solve(b)
+        if np.iscomplexobj(b):
+            return _complex_by_parts(self.solve_transposed, b)
         if self._Z_t is None:
             A_rm_t = np.ascontiguousarray(self.A_rm.T)
             self._Z_t = np.asarray(self.factor.solve(A_rm_t, transpose=True)).reshape(A_rm_t.shape)
@@ -149,6 +154,24 @@ class BorderedShiftInvert:
         y_m = np.asarray(self.factor.solve(b[R:], transpose=True)).reshape(b[R:].shape)
         x_r = self.S_inv.T @ (b[:R] - self.A_mr.T @ y_m)
         return np.concatenate([x_r, y_m - self._Z_t @ x_r])
+
+
+def _complex_by_parts(solve, b: np.ndarray) -> np.ndarray:
+    """A real operator on a complex vector or block: [Re b, Im b] in one block, recombined."""
+    B = b.reshape(b.shape[0], -1)
+    X = solve(np.hstack([B.real, B.imag]))
+    s = B.shape[1]
+    return (X[:, :s] + 1j * X[:, s:]).reshape(b.shape)
+
+
+def mass_scaling(M: Bordered) -> np.ndarray:
+    """d = sqrt(diag(Mtilde)) (floored at 1e-8 of its largest entry), the diagonal scaling under which the
+    Euclidean inner product of the Krylov basis is close to the M-inner product: the operator
+    D C D^-1 has the eigenvalues of C and is far less non-normal when the DOF differ in scale
+    (translations against rotations), which keeps its Ritz values well conditioned."""
+    mm = M.mm.diagonal() if sp.issparse(M.mm) else np.diag(M.mm)
+    diag = np.abs(np.concatenate([np.diag(M.rr), np.asarray(mm).ravel()]))
+    return np.sqrt(np.maximum(diag, 1e-8 * float(diag.max(initial=1.0)) or 1.0))
 
 
 def _normalised(K: Bordered, M: Bordered, lam: np.ndarray, V: np.ndarray, sigma: float):
@@ -204,9 +227,10 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
         if settings.algorithm == "arpack":
             lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol, settings.ncv)
         else:
-            r = block_krylov_schur(lambda V: op.solve(M.matvec(V)), n, k, hermitian=True,
+            d = mass_scaling(M)[:, None]
+            r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
                                    block=settings.block, tol=tol or BLOCK_TOL)
-            lam, V = refined_ritz(op, M, r.vectors)
+            lam, V = refined_ritz(op, M, r.vectors / d)
             record = {"library": "block Krylov-Schur shift-invert (freefree.krylov), bordered Schur solve",
                       "tol": tol or BLOCK_TOL, **r.stats.to_dict()}
         return lam, V, sigma, op, attempt, record
@@ -274,7 +298,11 @@ def _biorthonormal_left(Psi: np.ndarray, MV: np.ndarray, info: dict) -> np.ndarr
     return None
 
 
-def _mass_normalised(V: np.ndarray, MV: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _mass_normalised(V: np.ndarray, MV: np.ndarray | None, M: Bordered | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """V / sqrt(|v^H M v|) per column, and M V scaled alike (M V from ``MV`` or computed with ``M``)."""
+    if MV is None:
+        MV = M.matvec(V)
     norms = np.sqrt(np.abs(np.einsum("ij,ij->j", V.conj(), MV)))
     return V / norms, MV / norms
 
@@ -328,34 +356,55 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
     else:
         raise SolverError(f"K - sigma M stays singular after {max_tries} shifts (last sigma {sigma:.4g})")
     tol = tol or BLOCK_TOL
-    right = block_krylov_schur(lambda V: op.solve(M.matvec(V)), n, want, hermitian=False,
+    d = mass_scaling(M)[:, None]
+    right = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, want, hermitian=False,
                                block=settings.block, tol=tol)
     lam = sigma + 1.0 / right.values
     order = np.lexsort((lam.imag, lam.real))[:k]
-    lam, V = lam[order], purified(op.solve, M, right.vectors[:, order])
-    V, MV = _mass_normalised(V, M.matvec(V))
+    lam, X = lam[order], right.vectors[:, order] / d
     info = {"method": "shift-invert-general", "nonsymmetric": True, "backend": op.factor.backend,
             "library": "block Krylov-Schur shift-invert (freefree.krylov) on an LU, bordered Schur solve",
             "factor_nnz": getattr(op.factor, "factor_nnz", None), "factor_seconds": op.factor_seconds,
-            "shift": sigma, "shift_retries": attempt, "tol": tol,
-            "right": right.stats.to_dict()}
+            "shift": sigma, "shift_retries": attempt, "tol": tol, "right": right.stats.to_dict()}
     if not left:
         info["left_vectors"] = "not computed (no modal superposition asked for)"
+        V, _ = _mass_normalised(purified(op.solve, M, X), None, M)
         info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
         return EigenSolution(lam, V, info, None)
-    left_pairs = block_krylov_schur(lambda V: op.solve_transposed(M.matvec(V)), n, want, hermitian=False,
-                                    block=settings.block, tol=tol)
+    left_pairs = block_krylov_schur(lambda V: d * op.solve_transposed(M.matvec(V / d)), n, want,
+                                    hermitian=False, block=settings.block, tol=tol)
     info["left"] = left_pairs.stats.to_dict()
-    info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
     lam_left = sigma + 1.0 / left_pairs.values
     # one left mode per right mode, nearest eigenvalues (a repeated eigenvalue gets distinct left modes)
     _, pick = linear_sum_assignment(np.abs(lam[:, None] - lam_left[None, :]))
     gap = np.abs(lam_left[pick] - lam) / np.maximum(np.abs(lam), abs(sigma))
-    if np.max(gap, initial=0.0) > 1e-6:
+    if np.max(gap, initial=0.0) > 1e-4:
         info["left_vectors"] = "the transposed solve did not return every eigenvalue: no modal superposition"
+        V, _ = _mass_normalised(purified(op.solve, M, X), None, M)
+        info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
         return EigenSolution(lam, V, info, None)
-    Psi = purified(op.solve_transposed, M, left_pairs.vectors[:, pick])
+    lam, V, Psi = two_sided_ritz(op, M, X, left_pairs.vectors[:, pick] / d)
+    order = np.lexsort((lam.imag, lam.real))
+    lam, V, Psi = lam[order], V[:, order], Psi[:, order]
+    V, MV = _mass_normalised(V, None, M)
+    info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
     return EigenSolution(lam, V, info, _biorthonormal_left(Psi, MV, info))
+
+
+def two_sided_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray, Psi: np.ndarray):
+    """The oblique (two-sided) Rayleigh-Ritz of C = (K - sigma M)^-1 M on the right and left modes X, Psi:
+
+        X' = C X,   H = Psi' M X',   G = Psi' M X,   H y = theta G y,   z' H = theta z' G
+
+    lambda = sigma + 1 / theta, accurate to the product of the right and left modes' errors (a two-sided
+    Rayleigh quotient); returns lambda, the purified right modes X' Y and the left modes Psi conj(Z),
+    each pair of one eigenvalue."""
+    MX = M.matvec(X)
+    Xp = op.solve(MX)
+    H = Psi.T @ M.matvec(Xp)
+    G = Psi.T @ MX
+    theta, Zl, Y = la.eig(H, G, left=True, right=True)
+    return op.sigma + 1.0 / theta, Xp @ Y, purified(op.solve_transposed, M, Psi @ Zl.conj())
 
 
 @dataclass
