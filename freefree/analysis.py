@@ -220,10 +220,13 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
                  "stiffness_asymmetry": asym, "residual": residuals(erd_model, case.prestress)}
     n = K.shape[0]
     operator, phi_shared = None, False
-    if case.control and not uses_dense(n, eigen.n_modes, eigen.method) and \
-            (symmetric or not uses_ggev(n, eigen.n_modes)):
-        # one factorization of A_mm = K_mm - sigma M_mm serves phi_mr, the control and the eigen solve
-        sigma = initial_shift(None, eigen.shift_hz)
+    if not uses_dense(n, eigen.n_modes, eigen.method) and (symmetric or not uses_ggev(n, eigen.n_modes)):
+        # one factorization of A_mm = K_mm - sigma M_mm serves phi_mr, the control and the eigen solve. The
+        # shift of an uncontrolled case comes from the Rayleigh-Ritz eigenvalues of the bare rigid vectors
+        # {I; 0} (known before any factorization; those of {I; phi_mr}, which the shift rule takes, are
+        # checked against it below)
+        bare = None if case.control else rigid_subspace_eigenvalues(K, erd_model.M, np.zeros((n - K.n_r, K.n_r)))
+        sigma = initial_shift(bare, eigen.shift_hz)
         with threadpool_limits(limits=1):
             operator = BorderedShiftInvert(K, erd_model.M, sigma, choose_backend(eigen.backend),
                                            symmetric=symmetric)
@@ -236,6 +239,10 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
     # Rayleigh-Ritz on the rigid subspace: bounds of the pendulum eigenvalues that place the shift (of the
     # symmetric part, for a nonsymmetric K: there they only guide it)
     lam_rr = rigid_subspace_eigenvalues(K, erd_model.M, phi)
+    discarded = operator is not None and not case.control and \
+        initial_shift(lam_rr, eigen.shift_hz) < operator.sigma
+    if discarded:             # the shift rule wants a lower shift than the bare estimate gave: factorize anew
+        operator = None
     if case.control:
         ctrl = pendulum_control(K, phi, case.control_method)
         out["control"] = ctrl.to_dict()
@@ -249,7 +256,8 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
                        operator=operator, left_vectors=eigen.left_vectors, algorithm=eigen.algorithm,
                        block=eigen.block_size, threads=eigen.threads)
     # the shifted factor (one more per shift retry), plus a direct one of K_mm unless phi_mr came from it
-    sol.solver["factorizations"] = 1 + int(sol.solver.get("shift_retries", 0)) + (0 if phi_shared else 1)
+    sol.solver["factorizations"] = (1 + int(sol.solver.get("shift_retries", 0)) + (0 if phi_shared else 1)
+                                    + int(discarded))
     fluid = fluid_fractions(erd_model, sol.vectors)
     out["modes"] = mode_table(sol, erd_model.M, erd_model.components, rigid_tol_hz=eigen.rigid_tol_hz,
                               fluid_fraction=fluid)

@@ -180,19 +180,50 @@ class PardisoFactor:
            dummy.ctypes.data, dummy.ctypes.data, ctypes.byref(err))
 
 
+def nested_dissection(A: sp.spmatrix) -> np.ndarray | None:
+    """A METIS nested-dissection ordering of the graph of A (pymetis), or None where pymetis is missing."""
+    try:
+        import pymetis
+    except ImportError:
+        return None
+    G = sp.csr_matrix(A, copy=True)
+    G = (abs(G) + abs(G).T).tocsr()
+    G.setdiag(0)
+    G.eliminate_zeros()
+    G.sort_indices()
+    perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(G.indptr.astype(np.int64), G.indices.astype(np.int64)))
+    return np.asarray(perm, dtype=np.int64)
+
+
+SUPERLU_ORDERINGS = {"mmd": "MMD_AT_PLUS_A", "colamd": "COLAMD", "metis": "NATURAL"}
+
+
 class SuperLUFactor:
-    """scipy SuperLU. Symmetric mode (MMD on A'+A, diagonal pivots) for symmetric matrices, where
-    P A P' = L U with U = D L', so the signs of diag(U) give the inertia."""
+    """scipy SuperLU. Symmetric matrices: symmetric mode (diagonal pivots), where P A P' = L U with
+    U = D L', so the signs of diag(U) give the inertia. ``ordering``: "metis" (nested dissection of
+    METIS through pymetis, applied as P A P' before a natural-order factorization: the ordering of PARDISO,
+    the least fill on 3D meshes), "mmd" (SuperLU's MMD on A' + A) or "colamd" (scipy's default); "auto"
+    is METIS where pymetis is installed, else MMD."""
 
     backend = "superlu"
 
-    def __init__(self, A: sp.spmatrix, symmetric: bool):
+    def __init__(self, A: sp.spmatrix, symmetric: bool, ordering: str = "auto"):
         A = sp.csc_matrix(A, dtype=float)
+        self._perm = None
+        if ordering == "auto":
+            ordering = "metis" if symmetric and importlib.util.find_spec("pymetis") else "mmd"
+        if symmetric and ordering == "metis":
+            self._perm = nested_dissection(A)
+            if self._perm is None:
+                ordering = "mmd"
+            else:
+                A = A[self._perm][:, self._perm].tocsc()
+        self.ordering = ordering
         try:
             check_memory(SUPERLU_FILL_GUESS * 12 * A.nnz, f"the SuperLU factor of a {A.shape[0]} x "
                          f"{A.shape[1]} sparse matrix with {A.nnz} entries (a guess of its fill)")
             if symmetric:
-                self._lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                self._lu = spla.splu(A, permc_spec=SUPERLU_ORDERINGS[ordering], diag_pivot_thresh=0.0,
                                      options={"SymmetricMode": True})
             else:
                 self._lu = spla.splu(A)
@@ -209,7 +240,12 @@ class SuperLUFactor:
             self.n_negative = int(np.count_nonzero(d < 0))
 
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
-        return self._lu.solve(np.asarray(b, dtype=float), trans="T" if transpose else "N")
+        b = np.asarray(b, dtype=float)
+        if self._perm is None:
+            return self._lu.solve(b, trans="T" if transpose else "N")
+        x = np.empty_like(b)
+        x[self._perm] = self._lu.solve(b[self._perm], trans="T" if transpose else "N")
+        return x
 
 
 class DenseFactor:
@@ -265,7 +301,9 @@ def check_memory(needed: int, what: str) -> None:
                           "memory available: the model is too large for this machine")
 
 
-def choose_backend(requested: str = "auto") -> str:
+def choose_backend(requested="auto"):
+    if callable(requested):
+        return requested
     if requested == "auto":
         return "pardiso" if pardiso_available() else "superlu"
     if requested == "pardiso" and not pardiso_available():
@@ -276,8 +314,11 @@ def choose_backend(requested: str = "auto") -> str:
     return requested
 
 
-def factorize(A, *, symmetric: bool, backend: str = "auto") -> Factor:
-    """Factorize A once; ``solve`` then costs one pass over the factor per right-hand-side block."""
+def factorize(A, *, symmetric: bool, backend="auto") -> Factor:
+    """Factorize A once; ``solve`` then costs one pass over the factor per right-hand-side block.
+    ``backend``: a name (:func:`choose_backend`) or a callable ``(A, symmetric) -> Factor``."""
+    if callable(backend):
+        return backend(A, symmetric)
     if not sp.issparse(A):
         return DenseFactor(A, symmetric)
     name = choose_backend(backend)

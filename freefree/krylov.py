@@ -108,21 +108,24 @@ class _Basis:
     def append(self, W: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Orthogonalize W against the basis and append it as an orthonormal block V: W = Q h + V R.
 
-        Within the block, Householder QR (backward stable: the relation holds to round-off however
-        ill-conditioned the block, as blocks of a shift-inverted operator with a wide spectrum are). A
-        direction at round-off of the block's size is lost (the Krylov space closed there): a random vector
-        orthogonal to the basis takes its place, with a zero row in R."""
+        Within the block, Householder QR with column pivoting (backward stable: the relation holds to
+        round-off however ill-conditioned the block, as blocks of a shift-inverted operator with a wide
+        spectrum are; and rank-revealing). A direction at round-off of the block's size is lost (the Krylov
+        space closed there): a random vector orthogonal to the basis takes its place, with a zero row in R."""
         b = W.shape[1]
         floor = 1e-13 * max(float(np.max(np.linalg.norm(W, axis=0), initial=0.0)), np.finfo(float).tiny)
         W, h = self._project_out(W)
-        V, R = la.qr(W, mode="economic")
-        weak = np.abs(np.diag(R)) < 1e-3 * max(float(np.abs(R).max(initial=0.0)), floor)
+        # pivoted: |R_ij| <= |R_ii| for j >= i, so a row with a small diagonal is small throughout
+        V, Rp, piv = la.qr(W, mode="economic", pivoting=True)
+        R = np.empty_like(Rp)
+        R[:, piv] = Rp
+        weak = np.abs(np.diag(Rp)) < 1e-3 * max(float(np.abs(Rp).max(initial=0.0)), floor)
         if weak.any():            # small directions: orthogonal to Q only to eps / |R_ii|; once more
             V, c = self._project_out(V)
             V, R2 = la.qr(V, mode="economic")
             h += c @ R
             R = R2 @ R
-        lost = np.abs(np.diag(R)) <= floor
+        lost = np.abs(np.diag(Rp)) <= floor if not weak.any() else np.linalg.norm(R, axis=1) <= floor
         if lost.any():
             R[lost, :] = 0.0
             X = rng.standard_normal((W.shape[0], int(lost.sum())))
@@ -163,6 +166,7 @@ def block_krylov_schur(apply: Apply, n: int, k: int, *, hermitian: bool, block: 
     H = np.zeros((m + b, m + b))
     basis.append(rng.standard_normal((n, b)), rng)
     filled = 0                      # columns of H known (basis vectors whose images C q are in the relation)
+    locked = 0                      # leading basis vectors of converged Schur vectors: C Q_L = Q_L T_L
     passes = restarts = 0
     t_solve = t_orth = 0.0
     while True:
@@ -181,11 +185,12 @@ def block_krylov_schur(apply: Apply, n: int, k: int, *, hermitian: bool, block: 
             t_orth += time.perf_counter() - t1
             t_solve += t1 - t0
             continue
-        theta, Y = _ritz(H[:p, :p], hermitian)
-        # ||C Q y - theta Q y|| = ||[H y - theta y; E y]|| (Q orthonormal; H y = theta y but in clusters)
-        res = np.linalg.norm(np.vstack([H[:p, :p] @ Y - Y * theta, H[p:p + b, :p] @ Y]), axis=0)
-        # the round-off floor: no residual falls below about eps ||C|| = eps |theta_1|
-        floor = 100 * np.finfo(float).eps * abs(theta[0])
+        theta, Y, T = _ritz_locked(H[:p, :p], locked, hermitian)
+        # ||C Q Y - Q Y T|| = ||[H Y - Y T; E Y]|| per column (Q orthonormal; T = diag(theta), or in the
+        # self-adjoint case a 2 x 2 block for a near-double eigenvalue that came out as a complex pair)
+        res = np.linalg.norm(np.vstack([H[:p, :p] @ Y - Y @ T, H[p:p + b, :p] @ Y]), axis=0)
+        # the round-off floor: no residual falls below about eps times the size of the active columns of H
+        floor = 10 * np.finfo(float).eps * float(np.linalg.norm(H[:p, locked:p], 2))
         rel = res[:k] / np.abs(theta[:k])
         n_ok = int(np.count_nonzero(res[:k] <= np.maximum(tol * np.abs(theta[:k]), floor)))
         t_orth += time.perf_counter() - t1
@@ -200,46 +205,79 @@ def block_krylov_schur(apply: Apply, n: int, k: int, *, hermitian: bool, block: 
                               f"{restarts} restarts (largest relative residual {float(np.max(rel)):.1e})")
         l = min(max(k + n_ok // 2, (k + m) // 2), m - b)
         t1 = time.perf_counter()
-        filled = _restart(basis, H, p, b, l, theta)
+        filled, locked = _restart(basis, H, p, b, l, locked, tol)
         t_orth += time.perf_counter() - t1
         restarts += 1
 
 
-def _ritz(Hp: np.ndarray, hermitian: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Ritz values of the projected matrix, largest modulus first, and unit eigenvectors.
+def _ritz(Hp: np.ndarray, hermitian: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ritz values of the projected matrix, largest modulus first, unit eigenvectors Y and the matrix T with
+    H Y = Y T (diag(theta)).
 
     H is not symmetrized even when C is self-adjoint: the computed operator is so only to the accuracy of
     the solves, and the eigenvectors of the symmetric part would not satisfy the Krylov relation (their
     true residual is that asymmetry, far above the tolerance for the smaller Ritz values). In the
     self-adjoint case the values are real to that accuracy: a near-double eigenvalue that comes out as a
-    complex pair gives the real and imaginary parts of its vector (both span its invariant subspace)."""
+    complex pair re +- i im gives the real and imaginary parts of its vector, which span its invariant
+    subspace, with the 2 x 2 block [[re, im], [-im, re]] of T and the value re twice (the caller resolves the
+    pair by a Rayleigh-Ritz in the M-inner product)."""
     theta, Y = la.eig(Hp)
-    if hermitian:
-        Y = Y.copy()
-        i = 0
-        while i < theta.size:
-            if theta[i].imag > 0 and i + 1 < theta.size and theta[i + 1] == np.conj(theta[i]):
-                y = Y[:, i].copy()
-                Y[:, i], Y[:, i + 1] = y.real, y.imag
-                i += 2
-            else:
-                i += 1
-        theta, Y = theta.real, Y.real
-    Y = Y / np.linalg.norm(Y, axis=0)
     order = np.argsort(-np.abs(theta), kind="stable")
-    return theta[order], Y[:, order]
+    theta, Y = theta[order], Y[:, order]
+    if not hermitian:
+        Y = Y / np.linalg.norm(Y, axis=0)
+        return theta, Y, np.diag(theta)
+    Yr = np.empty(Y.shape)
+    T = np.diag(theta.real)
+    i = 0
+    while i < theta.size:
+        j = i + 1
+        if theta[i].imag != 0 and j < theta.size and theta[j] == np.conj(theta[i]):
+            Yr[:, i], Yr[:, j] = Y[:, i].real, Y[:, i].imag
+            s = np.array([np.linalg.norm(Yr[:, i]), np.linalg.norm(Yr[:, j])])
+            Yr[:, i:j + 1] /= s
+            re, im = theta[i].real, theta[i].imag
+            # H (y_re + i y_im) = (re + i im)(y_re + i y_im): H [y_re y_im] = [y_re y_im] [[re, im], [-im, re]]
+            T[i:j + 1, i:j + 1] = np.array([[re, im * s[1] / s[0]], [-im * s[0] / s[1], re]])
+            i += 2
+        else:
+            Yr[:, i] = Y[:, i].real / np.linalg.norm(Y[:, i].real)
+            i += 1
+    return theta.real, Yr, T
 
 
-def _restart(basis: _Basis, H: np.ndarray, p: int, b: int, l: int, theta: np.ndarray) -> int:
-    """Cut the basis to the l best Ritz directions and the next block V (Krylov-Schur); returns the new
-    number of known columns of H."""
+def _restart(basis: _Basis, H: np.ndarray, p: int, b: int, l: int, locked: int,
+             tol: float) -> tuple[int, int]:
+    """Cut the basis to the l best Schur directions and the next block V (Krylov-Schur), the locked ones
+    kept as they are; the leading new Schur vectors that have converged join them (their coupling to V is
+    set to zero: C Q_L = Q_L T_L), so that later Ritz values come from the active part alone, whose size
+    sets their round-off. Returns the new numbers of known columns of H and of locked vectors."""
+    nl = locked
     E = H[p:p + b, :p].copy()
-    # real Schur form with the l largest |theta| first (a complex pair stays together)
-    cut = np.sort(np.abs(theta))[::-1][l - 1]
-    T_full, Z_full, sdim = la.schur(H[:p, :p], output="real",
-                                    sort=lambda re, im: np.hypot(re, im) >= cut * (1 - 1e-12))
-    l = min(int(sdim), p - b) if sdim else l
-    Z, T = Z_full[:, :l], T_full[:l, :l]
+    keep = min(max(l - nl, 1), p - nl)                # active Schur vectors to keep
+    cut = np.sort(np.abs(np.linalg.eigvals(H[nl:p, nl:p])))[::-1][keep - 1]
+    T22, Z22, sdim = la.schur(H[nl:p, nl:p], output="real",
+                              sort=lambda re, im: np.hypot(re, im) >= cut * (1 - 1e-12))
+    la_ = max(1, min(int(sdim) or keep, p - b - nl))
+    l = nl + la_
+    Z = np.zeros((p, l))
+    Z[:nl, :nl] = np.eye(nl)
+    Z[nl:, nl:] = Z22[:, :la_]
+    T = np.zeros((l, l))
+    T[:nl, :nl] = H[:nl, :nl]
+    T[:nl, nl:] = H[:nl, nl:p] @ Z22[:, :la_]
+    T[nl:, nl:] = T22[:la_, :la_]
+    E = E @ Z
+    # lock the leading converged active Schur vectors (a 2 x 2 block of a complex pair together)
+    i = nl
+    while i < l:
+        w = 2 if i + 1 < l and T[i + 1, i] != 0 else 1
+        size = np.abs(np.linalg.eigvals(T[i:i + w, i:i + w])).min()
+        if np.linalg.norm(E[:, i:i + w]) > tol * size:      # locked only at the tolerance itself
+            break
+        E[:, i:i + w] = 0.0
+        i += w
+    locked = i
     Q = basis.Q
     V = Q[:, p:p + b].copy()
     Q[:, :l] = Q[:, :p] @ Z
@@ -247,5 +285,32 @@ def _restart(basis: _Basis, H: np.ndarray, p: int, b: int, l: int, theta: np.nda
     basis.size = l + b
     H[:] = 0.0
     H[:l, :l] = T
-    H[l:l + b, :l] = E @ Z
-    return l
+    H[l:l + b, :l] = E
+    return l, locked
+
+
+def _ritz_locked(Hp: np.ndarray, nl: int, hermitian: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_ritz` of H = [[T_L, H_12], [0, H_22]] with nl locked columns: the locked pairs from T_L, the
+    active ones from H_22, each completed to an eigenvector of H, [y_1; y_2] with
+    T_L y_1 - y_1 T_a = -H_12 y_2 (a Sylvester equation per 1 x 1 or 2 x 2 block of T_a)."""
+    if nl == 0:
+        return _ritz(Hp, hermitian)
+    p = Hp.shape[0]
+    tl, yl, Tl = _ritz(Hp[:nl, :nl], hermitian)
+    ta, ya, Ta = _ritz(Hp[nl:, nl:], hermitian)
+    dtype = complex if np.iscomplexobj(ya) or np.iscomplexobj(Ta) else float
+    Ya = np.zeros((p, ta.size), dtype=dtype)
+    Ya[nl:] = ya
+    rhs = -Hp[:nl, nl:] @ ya
+    i = 0
+    while i < ta.size:
+        w = 2 if i + 1 < ta.size and Ta[i + 1, i] != 0 else 1
+        Ya[:nl, i:i + w] = la.solve_sylvester(Hp[:nl, :nl], -Ta[i:i + w, i:i + w], rhs[:, i:i + w])
+        i += w
+    Y = np.hstack([np.vstack([yl, np.zeros((p - nl, tl.size))]).astype(dtype), Ya])
+    T = la.block_diag(Tl, Ta)
+    s = np.linalg.norm(Y, axis=0)
+    Y, T = Y / s, T * s[None, :] / s[:, None]       # unit columns: H Y S^-1 = Y S^-1 (S T S^-1)
+    theta = np.concatenate([tl, ta])
+    order = np.argsort(-np.abs(theta), kind="stable")
+    return theta[order], Y[:, order], T[np.ix_(order, order)]
