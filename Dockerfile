@@ -5,6 +5,7 @@ WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY freefree ./freefree
 COPY schemas ./schemas
+COPY jobs ./jobs
 COPY worker ./worker
 COPY service ./service
 COPY cli ./cli

@@ -21,7 +21,7 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def _settings(data_dir: Optional[str]):
-    from worker.settings import Settings
+    from jobs.settings import Settings
     if data_dir:
         # the environment carries it to the supervised worker and to anything else this process starts
         os.environ["FREEFREE_DATA_DIR"] = str(Path(data_dir).resolve())
@@ -116,12 +116,10 @@ class WorkerSupervisor:
 def requeue_running(settings) -> None:
     """After the embedded worker died, its running jobs' messages are gone: send them again."""
     from worker.celery_app import TASK_NAME, make_celery
-    from worker.store import Store
-    st = Store(settings.data_path)
+    st = settings.store()
     app = make_celery(settings)
-    for rec in st.iter_jobs():
-        if rec["status"] == "running":
-            app.send_task(TASK_NAME, args=[rec["id"]], task_id=rec["id"], queue=settings.queue)
+    for rec in st.running_jobs():
+        app.send_task(TASK_NAME, args=[rec["id"]], task_id=rec["id"], queue=settings.queue)
 
 
 def serve(host: str, port: int, data_dir: Optional[str], concurrency: int = 1) -> int:

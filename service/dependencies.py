@@ -6,8 +6,8 @@ import hmac
 from fastapi import Request
 
 from service.errors import ApiError
-from worker.settings import hash_key
-from worker.store import Store
+from jobs.settings import hash_key
+from jobs.store import Store
 
 LOCAL_PRINCIPAL = "local"
 

@@ -10,10 +10,9 @@ from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
+from jobs.settings import Settings, get_settings
 from service import errors, routes_jobs, routes_matrices
-from worker.settings import Settings, get_settings
 from worker.celery_app import make_celery
-from worker.store import Store
 from worker.tasks import sweep_stale
 
 log = logging.getLogger("freefree.service")
@@ -33,14 +32,16 @@ def _broker_ok(app: FastAPI) -> None:
 async def _sweeper(app: FastAPI) -> None:
     """Every ``sweep_interval`` seconds: requeue (or fail, past max_attempts) the running jobs whose
     heartbeat is older than ``stale_after_seconds``: a job whose worker vanished is noticed without
-    anyone polling it; and send again the FRF chunks that have waited past ``chunk_wait_seconds``."""
+    anyone polling it; send again the FRF chunks that have waited past ``chunk_wait_seconds`` and the
+    messages the outbox owes; remove partial uploads left by a dead API process."""
     settings: Settings = app.state.settings
 
     def once():
+        app.state.store.remove_partial_uploads(settings.partial_upload_seconds)
         return sweep_stale(app.state.store, stale_after=settings.stale_after_seconds,
                            max_attempts=settings.max_attempts,
                            enqueue=lambda jid: routes_jobs.enqueue(app, jid),
-                           chunk_wait=settings.chunk_wait_seconds)
+                           chunk_wait=settings.chunk_wait_seconds, resend_after=settings.resend_after_seconds)
     while True:
         await asyncio.sleep(settings.sweep_interval)
         try:
@@ -71,7 +72,8 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     app.state.key_table = settings.key_table()           # sha256(key) -> principal
     settings = settings.model_copy(update={"api_keys": None})   # keep only the hashes in memory
     app.state.settings = settings
-    app.state.store = Store(settings.data_path)
+    app.state.store = settings.store()            # the database is migrated to the newest schema here
+    app.state.store.remove_partial_uploads(settings.partial_upload_seconds)
     app.state.celery = make_celery(settings)
     errors.install(app)
     app.include_router(routes_matrices.router)

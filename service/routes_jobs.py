@@ -18,9 +18,10 @@ from freefree.errors import InputError
 from schemas.errors import ErrorBody
 from schemas.spec import JobSpec, split_reference_key
 from service.dependencies import principal, store
+from jobs import outbox
+from jobs.store import ACTIVE, TERMINAL, Store, new_id, now
 from service.errors import ApiError, not_found
 from worker.celery_app import TASK_NAME
-from worker.store import ACTIVE, TERMINAL, Store, new_id, now
 from worker.tasks import is_stale, reap_job
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
@@ -228,13 +229,13 @@ def enqueue(app: FastAPI, job_id: str) -> None:
         retry_policy={"max_retries": 2, "interval_start": 0.2, "interval_step": 0.5, "interval_max": 1.0})
 
 
-async def _enqueue_or_fail(request: Request, st: Store, job_id: str) -> None:
+async def _send_new(request: Request, st: Store, job_id: str) -> None:
+    """Send a recorded job's message (the outbox: it is pending in the record until sent); a broker that is
+    away fails the job (503), and a retry with its Idempotency-Key queues it again."""
     try:
-        await run_in_threadpool(enqueue, request.app, job_id)
+        await run_in_threadpool(outbox.send, st, job_id, lambda j: enqueue(request.app, j))
     except Exception as exc:  # noqa: BLE001 - broker down
-        kind = type(exc).__name__
-        st.update_job(job_id, lambda r: r.update(status="failed", finished_at=now(), error={
-            "code": "broker_unavailable", "message": f"the job could not be queued ({kind})"}))
+        await run_in_threadpool(outbox.fail_unsent, st, job_id, type(exc).__name__)
         raise ApiError(503, "broker_unavailable", f"the job could not be queued: the broker is not reachable "
                        f"({type(exc).__name__}: {exc})", {"Retry-After": "5"}) from None
 
@@ -249,34 +250,49 @@ def _accepted(request: Request, rec: dict) -> JSONResponse:
 async def submit_job(spec: JobSpec, request: Request, who: str = Depends(principal), st: Store = Depends(store),
                      idempotency_key: Optional[str] = Header(None, max_length=200)):
     # validation and the store's file work run in the thread pool, so they never block the event loop
-    rec, created = await run_in_threadpool(_register_job, request, spec, who, st, idempotency_key)
-    if created:
-        await _enqueue_or_fail(request, st, rec["id"])
+    rec, must_send = await run_in_threadpool(_register_job, request, spec, who, st, idempotency_key)
+    if must_send:
+        await _send_new(request, st, rec["id"])
     return _accepted(request, rec)
 
 
 def _register_job(request: Request, spec: JobSpec, who: str, st: Store,
                   idempotency_key: Optional[str]) -> tuple[dict, bool]:
-    """Validate the spec against the caller's uploads and create its job record; (record, created)."""
+    """Validate the spec against the caller's uploads and record its job (with the Idempotency-Key bound
+    to it in the same transaction); (record, its message must be sent by this request)."""
     settings = request.app.state.settings
     validate_refs(spec, st, who, settings.max_frequencies)
     body = spec.model_dump(mode="json")
-    job_id = new_id("job")
+    spec_hash = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
     if idempotency_key:
-        spec_hash = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
-        earlier = st.claim_idempotency(who, idempotency_key, job_id, spec_hash)
+        earlier = _earlier_submission(st, who, idempotency_key, spec_hash)
         if earlier is not None:
-            if earlier.get("spec_sha256") != spec_hash:
-                raise ApiError(409, "idempotency_conflict", "this Idempotency-Key was used with a different "
-                               "job spec")
-            rec = st.get_job(earlier["job_id"])
-            if rec is not None:
-                return rec, False
-            job_id = earlier["job_id"]          # the first request died between claim and create
+            return earlier
     if settings.max_concurrent_jobs and st.active_jobs(who) >= settings.max_concurrent_jobs:
         raise ApiError(429, "too_many_jobs", f"{who!r} has {settings.max_concurrent_jobs} queued or running "
                        "jobs, the limit; wait for one to finish", {"Retry-After": "10"})
-    return st.create_job_once(who, body, job_id)      # a concurrent retry that created it first: not created
+    rec, created = st.create_job_once(who, body, new_id("job"),
+                                      idempotency=(idempotency_key, spec_hash) if idempotency_key else None)
+    if created:
+        return rec, True
+    earlier = _earlier_submission(st, who, idempotency_key, spec_hash)    # a concurrent request took the key
+    if earlier is None:
+        raise ApiError(503, "store_conflict", "the job could not be recorded; try again", {"Retry-After": "1"})
+    return earlier
+
+
+def _earlier_submission(st: Store, who: str, key: str, spec_hash: str) -> Optional[tuple[dict, bool]]:
+    """The job an Idempotency-Key is bound to, brought back to queued if only the broker failed it (see
+    :func:`jobs.outbox.revive_for_retry`); None if the key is unused."""
+    earlier = st.idempotent_job(who, key)
+    if earlier is None:
+        return None
+    if earlier["spec_sha256"] != spec_hash:
+        raise ApiError(409, "idempotency_conflict", "this Idempotency-Key was used with a different job spec")
+    rec, must_send = outbox.revive_for_retry(st, earlier["job_id"])
+    if rec is None:
+        raise ApiError(409, "idempotency_conflict", "the job of this Idempotency-Key no longer exists")
+    return rec, must_send
 
 
 async def _reap(request: Request, st: Store, rec: dict) -> dict:
@@ -285,14 +301,8 @@ async def _reap(request: Request, st: Store, rec: dict) -> dict:
     settings = request.app.state.settings
     if not is_stale(rec, settings.stale_after_seconds):
         return rec
-    try:
-        await run_in_threadpool(reap_job, st, rec["id"], stale_after=settings.stale_after_seconds,
-                                max_attempts=settings.max_attempts, enqueue=lambda j: enqueue(request.app, j))
-    except Exception as exc:  # noqa: BLE001 - broker down
-        kind = type(exc).__name__
-        st.update_job(rec["id"], lambda r: r.update(status="failed", finished_at=now(), error={
-            "code": "broker_unavailable", "message": f"the job could not be requeued ({kind})"})
-            if r["status"] == "queued" else None)
+    await run_in_threadpool(reap_job, st, rec["id"], stale_after=settings.stale_after_seconds,
+                            max_attempts=settings.max_attempts, enqueue=lambda j: enqueue(request.app, j))
     return st.get_job(rec["id"]) or rec
 
 

@@ -13,7 +13,7 @@ from service import uploads
 from service.dependencies import principal, store
 from service.errors import ApiError, not_found
 from worker.inspect import choose_format
-from worker.store import Store
+from jobs.store import Store
 
 router = APIRouter(prefix="/v1/matrices", tags=["matrices"])
 

@@ -19,3 +19,47 @@ def paper_model(paper_beam):
 
 def hz(case_result):
     return np.array([m["frequency_hz"] for m in case_result["modes"]])
+
+
+# -- the record database: SQLite in the data directory, and the machine's PostgreSQL -------------------
+PG_BASE = "postgresql+psycopg://postgres@127.0.0.1:5432/" + __import__("os").environ.get("FREEFREE_TEST_PG_DB",
+                                                                                          "freefree_test")
+
+
+def postgres_up() -> bool:
+    import socket
+    try:
+        with socket.create_connection(("127.0.0.1", 5432), timeout=1):
+            return True
+    except OSError:
+        return False
+
+
+def fresh_pg_url() -> str:
+    """A PostgreSQL URL whose records live in a schema of their own (one per test: no shared rows)."""
+    import uuid
+
+    import sqlalchemy as sa
+    schema = f"t_{uuid.uuid4().hex[:12]}"
+    engine = sa.create_engine(PG_BASE)
+    with engine.begin() as conn:
+        conn.exec_driver_sql(f"CREATE SCHEMA {schema}")
+    engine.dispose()
+    return f"{PG_BASE}?options=-csearch_path%3D{schema}"
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request):
+    """None (the SQLite default) or a fresh PostgreSQL schema; the PostgreSQL case skips without one."""
+    if request.param == "sqlite":
+        return None
+    if not postgres_up():
+        pytest.skip("no PostgreSQL on 127.0.0.1:5432")
+    return fresh_pg_url()
+
+
+@pytest.fixture
+def store_factory(tmp_path, database_url):
+    """Stores on one data directory and one database (per backend)."""
+    from jobs.store import Store
+    return lambda: Store(tmp_path / "data", database_url)

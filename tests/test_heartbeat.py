@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from worker.store import Store, now
+from jobs.store import Store, now
 from worker.tasks import Heartbeat, is_stale, sweep_stale
 
 REPO = Path(__file__).resolve().parents[1]
@@ -38,7 +38,7 @@ def _alive(pid: int) -> bool:
 
 WORKER = """
 import sys, time
-from worker.store import Store
+from jobs.store import Store
 from worker.tasks import Heartbeat
 hb = Heartbeat(Store(sys.argv[1]), sys.argv[2], 0.2)
 print(hb._proc.pid, flush=True)

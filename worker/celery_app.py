@@ -1,9 +1,9 @@
-"""The Celery application, configured from :mod:`worker.settings`.
+"""The Celery application, configured from :mod:`jobs.settings`.
 
 With ``FREEFREE_BROKER_URL`` unset the broker is Celery's ``filesystem://`` transport in folders under the
 data directory and the result backend is SQLite (``db+sqlite://``): one machine, no server. With
 ``FREEFREE_BROKER_URL=redis://...`` any number of ``freefree worker`` processes share the queue.
-Job records and results live in :mod:`worker.store`, not in the result backend.
+Job records and results live in :mod:`jobs.store`, not in the result backend.
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from typing import Optional
 
 from celery import Celery
 
-from worker.settings import Settings, get_settings
+from jobs.settings import Settings, get_settings
 
 TASK_NAME = "freefree.run_job"
 

@@ -14,23 +14,24 @@ alive until the task's hard time limit kills it.
 
 Run by :class:`worker.tasks.Heartbeat` in an isolated interpreter (``python -I``: no current directory or
 PYTHONPATH on sys.path, so nothing in the worker's folder can shadow a module), which reports "ready" on its
-standard output before the first beat; a store write that fails (a full disk) is logged and tried again at
-the next beat.
+standard output before the first beat; a store write that fails (a full disk, the database away) is logged
+and tried again at the next beat. The database URL comes in ``FREEFREE_DATABASE_URL``, not on the command line.
 """
 from __future__ import annotations
 
+import os
 import select
 import sys
 from typing import IO
 
-from worker.store import Store, now
+from jobs.store import Store
 
 READY = "ready"
 
 
-def beat_once(store: Store, job_id: str) -> dict | None:
-    """Renew the job's ``heartbeat_at`` if it is running; return the record (None for an unknown id)."""
-    return store.update_job(job_id, lambda r: r.update(heartbeat_at=now()) if r["status"] == "running" else None)
+def beat_once(store: Store, job_id: str) -> str | None:
+    """Renew the job's ``heartbeat_at`` if it is running; return its status (None for an unknown id)."""
+    return store.beat(job_id)
 
 
 def beat_until_closed(store: Store, job_id: str, seconds: float, stdin: IO) -> int:
@@ -42,18 +43,18 @@ def beat_until_closed(store: Store, job_id: str, seconds: float, stdin: IO) -> i
         if ready:
             return beats
         try:
-            rec = beat_once(store, job_id)
-        except OSError as exc:             # e.g. a full disk: the next beat tries again
-            print(f"heartbeat of {job_id}: {exc}", file=sys.stderr, flush=True)
+            status = beat_once(store, job_id)
+        except Exception as exc:  # noqa: BLE001 - a full disk, the database away: the next beat tries again
+            print(f"heartbeat of {job_id}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             continue
-        if rec is None or rec["status"] != "running":
+        if status != "running":
             return beats
         beats += 1
 
 
 def main(argv: list[str]) -> int:
     data_dir, job_id, seconds = argv
-    store = Store(data_dir)
+    store = Store(data_dir, os.environ.get("FREEFREE_DATABASE_URL") or None, migrate=False)
     print(READY, flush=True)
     beat_until_closed(store, job_id, float(seconds), sys.stdin)
     return 0

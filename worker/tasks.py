@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import datetime as _dt
 import logging
+import os
 import select
 import shutil
+import socket
 import subprocess
 import sys
 import threading
@@ -24,7 +26,9 @@ from pydantic import ValidationError
 
 from freefree.errors import InputError, SolverError
 from schemas.spec import JobSpec, MatrixRef
-from worker.store import TERMINAL, Store, now, parse_time
+from jobs.outbox import resend_due, send
+from jobs.status import Outbox
+from jobs.store import TERMINAL, Store, now, parse_time, runner_dead
 
 log = logging.getLogger("freefree.worker")
 CHUNK_TASK_NAME = "freefree.run_frf_chunk"
@@ -32,6 +36,15 @@ CHUNK_TASK_NAME = "freefree.run_frf_chunk"
 
 class JobCancelled(Exception):
     pass
+
+
+def this_host() -> str:
+    return socket.gethostname()
+
+
+def this_runner() -> str:
+    """The process that runs a job or chunk here, as "host/pid" (a redelivery checks whether it died)."""
+    return f"{this_host()}/{os.getpid()}"
 
 
 def store_resolver(store: Store, owner: str):
@@ -67,7 +80,8 @@ class Heartbeat:
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-I", "-c", LAUNCH, package_root, str(store.root), job_id, repr(float(seconds))],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True, text=True)
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True, text=True,
+                env={**os.environ, "FREEFREE_DATABASE_URL": store.database_url})
             ready, _, _ = select.select([self._proc.stdout], [], [], self.START_TIMEOUT)
             line = self._proc.stdout.readline().strip() if ready else ""
             if line != READY:
@@ -222,26 +236,28 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
             return
         if store.result_path(job_id) is not None:     # a redelivery of a job whose result is stored
             rec.update(status="succeeded", finished_at=rec.get("finished_at") or now(),
-                       progress={"stage": "done", "fraction": 1.0})
+                       progress={"stage": "done", "fraction": 1.0}, outbox=None)
             return
         if rec.get("chunks") and rec["status"] == "running":
             rec["heartbeat_at"] = now()      # chunks already sent: a re-dispatch, not a new attempt; the
             resend["started too"] = False    # started ones run (or go stale, and the job is requeued)
             return
-        rec["attempts"] = int(rec.get("attempts", 0)) + 1
-        if rec["attempts"] > max_attempts:
+        if rec["status"] == "running" and not runner_dead(rec.get("runner"), this_host()) and rec.get("runner"):
+            return                           # a second message of a job running elsewhere (an outbox resend)
+        if int(rec.get("attempts", 0)) >= max_attempts:
             _fail(rec, "attempts_exceeded",
-                  f"the job was started {rec['attempts'] - 1} times and its worker was lost each time "
+                  f"the job was started {rec['attempts']} times and its worker was lost each time "
                   f"(killed, out of memory or time limit?); giving up after {max_attempts} attempts")
             return
-        rec.update(status="running", started_at=now(), heartbeat_at=now(), error=None,
+        rec.update(status="running", started_at=now(), heartbeat_at=now(), error=None, runner=this_runner(),
+                   attempts=int(rec.get("attempts", 0)) + 1, outbox=None,
                    progress={"stage": "starting", "fraction": 0.0})
 
     rec = store.update_job(job_id, start)
     if rec is None:
         log.warning("job %s: no such job record; dropping the message", job_id)
         return "unknown"
-    if rec["status"] != "running":
+    if rec["status"] != "running" or (rec.get("runner") != this_runner() and not rec.get("chunks")):
         log.info("job %s: %s, not running it", job_id, rec["status"])
         return rec["status"]
     spec, error = _classified(lambda: JobSpec.model_validate(rec["spec"]), job_id)
@@ -296,20 +312,14 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
     results (:func:`worker.pipeline.join_chunks`) and stores the job's result."""
     from worker.pipeline import run_job, to_json_ready
 
-    state = {"taken": False}
-
-    def begin(r):
-        if r["status"] == "running" and r.get("chunks"):
-            chunks = r["chunks"]
-            # a copy sent again while the first waited: the first has started (or finished) it
-            state["taken"] = chunk in chunks.get("done", []) or chunk in chunks.get("started", [])
-            chunks["started"] = sorted(set(chunks.get("started", [])) | {chunk})
-            r["heartbeat_at"] = now()
-    rec = store.update_job(job_id, begin)
-    if rec is None or rec["status"] != "running":
+    claim = store.claim_chunk(job_id, chunk, this_runner(), this_host())
+    rec = claim.record
+    if not claim.run:
+        # done, started by a runner that may still be alive (a copy sent again while the first waited),
+        # or the job is no longer running
         return "unknown" if rec is None else rec["status"]
-    if state["taken"]:
-        return rec["status"]
+    if claim.retaken:
+        log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
     stop = _heartbeat(store, job_id, heartbeat_seconds)
     try:
         spec = JobSpec.model_validate(rec["spec"])
@@ -355,7 +365,7 @@ def register(app: Celery):
 
         def dispatch(jid: str, i: int, n: int) -> None:
             self.app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], queue=s.queue)
-        status = execute(Store(s.data_path), job_id, max_attempts=s.max_attempts,
+        status = execute(s.store(), job_id, max_attempts=s.max_attempts,
                          heartbeat_seconds=s.heartbeat_seconds, max_frequencies=s.max_frequencies,
                          dispatch_chunk=dispatch, max_stored_bytes=s.max_stored_bytes)
         log.info("job %s: %s in %.2f s", job_id, status, time.perf_counter() - t0)
@@ -365,7 +375,7 @@ def register(app: Celery):
     def run_chunk_task(self, job_id: str, chunk: int, n: int) -> str:
         s = self.app.freefree_settings
         t0 = time.perf_counter()
-        status = execute_chunk(Store(s.data_path), job_id, chunk, n, heartbeat_seconds=s.heartbeat_seconds,
+        status = execute_chunk(s.store(), job_id, chunk, n, heartbeat_seconds=s.heartbeat_seconds,
                                max_frequencies=s.max_frequencies)
         log.info("job %s chunk %d/%d: %s in %.2f s", job_id, chunk + 1, n, status, time.perf_counter() - t0)
         return status
@@ -456,24 +466,29 @@ def reap_job(store: Store, job_id: str, *, stale_after: float, max_attempts: int
                   f"giving up after {max_attempts} attempts (killed, out of memory or time limit?)")
             action["done"] = "failed"
         else:
-            r.update(status="queued", heartbeat_at=None,
+            r.update(status="queued", heartbeat_at=None, runner=None, outbox=Outbox.PENDING.value, sent_at=None,
                      progress={"stage": "requeued: its worker stopped heartbeating", "fraction": 0.0})
             action["done"] = "requeued"
     store.update_job(job_id, change)
     if action.get("done") == "requeued":
         log.warning("job %s: its worker stopped heartbeating; requeued", job_id)
-        enqueue(job_id)
+        try:
+            send(store, job_id, enqueue)
+        except Exception:  # noqa: BLE001 - the broker is away: the outbox owes the message, the sweeper sends it
+            log.exception("job %s: requeued, its message not sent yet", job_id)
     elif action.get("done") == "failed":
         log.warning("job %s: its worker stopped heartbeating; failed (attempt limit)", job_id)
     return action.get("done")
 
 
-def sweep_stale(store: Store, *, stale_after: float, max_attempts: int,
-                enqueue: Callable[[str], None], chunk_wait: Optional[float] = None) -> dict[str, str]:
-    """Reap every stale running job in the store, and (with ``chunk_wait``) send the overdue chunks of
-    chunked jobs again; return {job id: "requeued" | "failed" | "chunks sent again"}."""
+def sweep_stale(store: Store, *, stale_after: float, max_attempts: int, enqueue: Callable[[str], None],
+                chunk_wait: Optional[float] = None, resend_after: Optional[float] = None) -> dict[str, str]:
+    """Reap every stale running job in the store, (with ``chunk_wait``) send the overdue chunks of chunked
+    jobs again and (with ``resend_after``) send what the outbox owes (:func:`jobs.outbox.resend_due`);
+    return {job id: "requeued" | "failed" | "chunks sent again" | "sent"}. Reads the running and the
+    queued-and-owed jobs only (indexed): finished jobs cost a sweep nothing."""
     done = {}
-    for rec in store.iter_jobs():
+    for rec in store.running_jobs():
         if chunk_wait is not None and chunks_overdue(rec, chunk_wait):
             try:
                 if redispatch_chunks(store, rec["id"], wait_limit=chunk_wait, enqueue=enqueue):
@@ -482,14 +497,9 @@ def sweep_stale(store: Store, *, stale_after: float, max_attempts: int,
                 log.exception("job %s: could not send its chunks again", rec["id"])
             continue
         if is_stale(rec, stale_after):
-            try:
-                what = reap_job(store, rec["id"], stale_after=stale_after, max_attempts=max_attempts,
-                                enqueue=enqueue)
-            except Exception:  # noqa: BLE001 - e.g. the broker is down: the next sweep tries again
-                log.exception("job %s: could not requeue", rec["id"])
-                store.update_job(rec["id"], lambda r: r.update(status="running") if r["status"] == "queued"
-                                 and r["progress"]["stage"].startswith("requeued") else None)
-                continue
+            what = reap_job(store, rec["id"], stale_after=stale_after, max_attempts=max_attempts, enqueue=enqueue)
             if what:
                 done[rec["id"]] = what
+    if resend_after is not None:
+        done.update(resend_due(store, enqueue, resend_after=resend_after))
     return done

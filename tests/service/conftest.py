@@ -119,7 +119,7 @@ def make_client(redis_env, data_dir):
     from fastapi.testclient import TestClient
 
     from service.main import create_app
-    from worker.settings import Settings
+    from jobs.settings import Settings
     clients = []
 
     def make(**overrides):

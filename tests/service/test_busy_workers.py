@@ -50,7 +50,7 @@ def test_long_lapack_call_and_queued_chunks_are_not_taken_for_lost_workers(redis
     from fastapi.testclient import TestClient
 
     from service.main import create_app
-    from worker.settings import Settings
+    from jobs.settings import Settings
     folder, n = follower_files
     data, logs = tmp_path_factory.mktemp("busydata"), tmp_path_factory.mktemp("busylogs")
     queue = f"freefree-busy-{uuid.uuid4().hex[:8]}"

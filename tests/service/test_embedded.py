@@ -30,7 +30,7 @@ def test_embedded_serve_and_submit(serve_embedded, beam_spec, tmp_path):
     jobs = httpx.get(url + "/v1/jobs", timeout=5).json()["jobs"]
     assert jobs[0]["status"] == "succeeded"
     data = serve_embedded["root"] / "data"
-    assert (data / "jobs" / f"{jobs[0]['id']}.json").is_file() and (data / "results").is_dir()
+    assert (data / "freefree.sqlite").is_file() and (data / "results" / f"{jobs[0]['id']}.json").is_file()
 
 
 def test_embedded_submit_reports_bad_input(serve_embedded, tmp_path):

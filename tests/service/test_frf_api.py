@@ -107,10 +107,11 @@ def test_direct_frf_in_chunks_on_two_workers_equals_one_run(frf_spec, redis_work
     local_spec = json.loads(beam_spec.read_text())
     local_spec["frf"] = spec["frf"]
     beam_spec.write_text(json.dumps(local_spec))
-    single = local_result(beam_spec)            # one process, all chunks at once
+    single = local_result(beam_spec)            # one process, all chunks at once (round-off near resonance
+                                                # differs with the BLAS blocking of the chunk: 5e-12 seen)
     for cj, cs in zip(joined["cases"], single["cases"]):
         assert cj["frf"]["frequency_hz"] == cs["frf"]["frequency_hz"]
-        np.testing.assert_allclose(cj["frf"]["outputs"][0]["real"], cs["frf"]["outputs"][0]["real"], rtol=1e-12)
-        np.testing.assert_allclose(cj["frf"]["outputs"][0]["imag"], cs["frf"]["outputs"][0]["imag"], rtol=1e-12)
+        np.testing.assert_allclose(cj["frf"]["outputs"][0]["real"], cs["frf"]["outputs"][0]["real"], rtol=1e-10)
+        np.testing.assert_allclose(cj["frf"]["outputs"][0]["imag"], cs["frf"]["outputs"][0]["imag"], rtol=1e-10)
         assert cj["frf"]["solver"]["chunks"] == 4
     assert joined["provenance"]["chunks"] == 4

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, settings  # noqa: E402
 from schemathesis.checks import not_a_server_error  # noqa: E402
 
 from service.main import create_app  # noqa: E402
-from worker.settings import Settings  # noqa: E402
+from jobs.settings import Settings  # noqa: E402
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(300)]
 

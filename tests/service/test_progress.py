@@ -69,7 +69,7 @@ def test_sweeper_requeues_or_fails_stale_jobs_without_polling(redis_env, tmp_pat
     from fastapi.testclient import TestClient
 
     from service.main import create_app
-    from worker.settings import Settings
+    from jobs.settings import Settings
     queue = f"freefree-sweep-{uuid.uuid4().hex[:8]}"
     settings = Settings(_env_file=None, broker_url=redis_env["broker_url"], queue=queue, data_dir=tmp_path,
                         stale_after_seconds=5.0, sweep_seconds=0.2, max_attempts=3)

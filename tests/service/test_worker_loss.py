@@ -35,7 +35,7 @@ def test_sigkilled_worker_job_finishes_on_second_worker(redis_env, tmp_path_fact
     from fastapi.testclient import TestClient
 
     from service.main import create_app
-    from worker.settings import Settings
+    from jobs.settings import Settings
     folder, spec = slow_spec_ids
     data = tmp_path_factory.mktemp("killdata")
     logs = tmp_path_factory.mktemp("killlogs")
@@ -81,7 +81,7 @@ def test_sigkilled_worker_job_finishes_on_second_worker(redis_env, tmp_path_fact
 
 
 def test_attempt_limit_fails_with_clear_error(tmp_path):
-    from worker.store import Store
+    from jobs.store import Store
     from worker.tasks import execute
     st = Store(tmp_path)
     rec = st.create_job("local", {"name": "x"})
@@ -91,5 +91,5 @@ def test_attempt_limit_fails_with_clear_error(tmp_path):
     assert job["error"]["code"] == "attempts_exceeded" and "3 attempts" in job["error"]["message"]
     # idempotent: a redelivery of a finished job does not run it again
     assert execute(st, rec["id"], max_attempts=3, heartbeat_seconds=1) == "failed"
-    assert st.get_job(rec["id"])["attempts"] == 4
+    assert st.get_job(rec["id"])["attempts"] == 3          # three starts, not four
     assert execute(st, "job_" + "0" * 32, max_attempts=3, heartbeat_seconds=1) == "unknown"

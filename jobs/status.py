@@ -1,0 +1,25 @@
+"""The states of a job (a ``str`` enum: records and the API keep the plain values)."""
+from __future__ import annotations
+
+import enum
+
+
+class JobStatus(str, enum.Enum):
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+TERMINAL = (JobStatus.SUCCEEDED.value, JobStatus.FAILED.value, JobStatus.CANCELLED.value)
+ACTIVE = (JobStatus.QUEUED.value, JobStatus.RUNNING.value)
+
+
+class Outbox(str, enum.Enum):
+    """Where a queued job's Celery message stands: recorded with the job (pending), then sent."""
+    PENDING = "pending"
+    SENT = "sent"

@@ -1,0 +1,515 @@
+"""freefree's store: job records in SQL (:mod:`jobs.db`), matrix and result bytes as files.
+
+Layout under the data directory::
+
+    freefree.sqlite               the records (default; FREEFREE_DATABASE_URL may name PostgreSQL instead)
+    matrices/<id>/<name>.<ext>    a matrix (the upload itself, or one matrix extracted from an OP4 file)
+    results/<id>.json             result JSON of a succeeded job (and the partial results of FRF chunks)
+    uploads/                      partial uploads (same file system, so finished ones move by rename)
+
+A job record reads as a dict (the keys of the former JSON record, plus ``chunks`` and ``runner``). Every
+change of a record is one transaction that reads the row with the database's write lock and writes it
+back (:meth:`Store.update_job`), so a redelivered task, a cancel racing a finish, two reapers or two
+submissions with one Idempotency-Key end in one consistent record. Unknown or malformed ids read as None.
+"""
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import json
+import os
+import re
+import shutil
+import tempfile
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Optional
+
+from sqlalchemy import delete, func, insert, or_, select, update
+from sqlalchemy.engine import Connection
+from sqlalchemy.exc import IntegrityError
+
+from jobs import tables as t
+from jobs.db import Database, database, default_url
+from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
+
+__all__ = ["ACTIVE", "TERMINAL", "ID_RE", "Store", "now", "parse_time", "new_id", "valid_id",
+           "atomic_write_bytes", "atomic_write_json", "Claim"]
+
+ID_RE = re.compile(r"^(mat|job)_[0-9a-f]{32}$")
+
+
+def now() -> str:
+    """UTC now as ISO-8601 with microseconds (fixed width: compares as text)."""
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
+
+
+def ago(seconds: float) -> str:
+    return (_dt.datetime.now(_dt.timezone.utc) - _dt.timedelta(seconds=seconds)).isoformat(timespec="microseconds")
+
+
+def parse_time(s: Optional[str]) -> Optional[_dt.datetime]:
+    return _dt.datetime.fromisoformat(s) if s else None
+
+
+def new_id(kind: str) -> str:
+    return f"{kind}_{uuid.uuid4().hex}"
+
+
+def valid_id(id_: str, kind: str) -> bool:
+    return bool(ID_RE.match(id_ or "")) and id_.startswith(kind + "_")
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_bytes(path, json.dumps(obj, indent=1, allow_nan=False).encode("utf-8"))
+
+
+def _read_json(path: Path) -> Optional[dict]:
+    try:
+        return json.loads(path.read_text("utf-8"))
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+
+
+# -- record <-> row ---------------------------------------------------------------------------------
+_PLAIN = ("id", "owner", "status", "name", "created_at", "started_at", "finished_at", "heartbeat_at",
+          "attempts", "runner", "outbox", "sent_at")
+
+
+def _record(row, chunk_rows: Iterable) -> dict:
+    """The job record dict of a ``jobs`` row and its ``job_chunks`` rows."""
+    rec = {k: row._mapping[k] for k in _PLAIN}
+    rec["spec"] = json.loads(row.spec)
+    rec["progress"] = {"stage": row.progress_stage, "fraction": float(row.progress_fraction)}
+    rec["error"] = {"code": row.error_code, "message": row.error_message} if row.error_code else None
+    if row.chunks_of is not None:
+        done, started = [], []
+        for c in chunk_rows:
+            started.append(c.chunk)
+            if c.state == "done":
+                done.append(c.chunk)
+        rec["chunks"] = {"of": row.chunks_of, "done": sorted(done), "started": sorted(started),
+                         "dispatched_at": row.chunks_dispatched_at}
+    rec["joining"] = bool(row.joining)
+    return rec
+
+
+def _row(rec: dict) -> dict:
+    """The ``jobs`` columns of a record dict (chunk states go to their own table)."""
+    err = rec.get("error") or {}
+    progress = rec.get("progress") or {"stage": "queued", "fraction": 0.0}
+    chunks = rec.get("chunks") or None
+    return {**{k: rec.get(k) for k in _PLAIN if k != "id"},
+            "attempts": int(rec.get("attempts") or 0), "spec": json.dumps(rec["spec"], allow_nan=False),
+            "progress_stage": str(progress["stage"]), "progress_fraction": float(progress["fraction"]),
+            "error_code": err.get("code"), "error_message": err.get("message"),
+            "chunks_of": int(chunks["of"]) if chunks and "of" in chunks else None,
+            "chunks_dispatched_at": chunks.get("dispatched_at") if chunks else None,
+            "joining": bool(rec.get("joining"))}
+
+
+def new_record(owner: str, spec: dict, job_id: str) -> dict:
+    return {"id": job_id, "owner": owner, "status": JobStatus.QUEUED.value,
+            "progress": {"stage": "queued", "fraction": 0.0}, "error": None, "created_at": now(),
+            "started_at": None, "finished_at": None, "heartbeat_at": None, "attempts": 0,
+            "name": spec.get("name"), "spec": spec, "runner": None, "outbox": Outbox.PENDING.value,
+            "sent_at": None, "joining": False}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """What a delivered chunk message may do: ``run`` it (first start, or its earlier runner died) or
+    not (done, started by a live runner, or the job is no longer running); ``record`` as it now stands."""
+    run: bool
+    record: Optional[dict]
+    retaken: bool = False
+
+
+def runner_dead(runner: Optional[str], host: str) -> bool:
+    """True when ``runner`` ("host/pid") ran on this host and that process is gone (a killed pool child).
+    A runner on another host is never declared dead here: its heartbeat decides (the stale sweep)."""
+    if not runner:
+        return False
+    where, _, pid = runner.rpartition("/")
+    if where != host or not pid.isdigit():
+        return False
+    try:
+        state = Path(f"/proc/{int(pid)}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return True
+    return state in ("Z", "X")
+
+
+class Store:
+    """Records in the database at ``database_url`` (default: SQLite file in ``data_dir``), bytes in files
+    under ``data_dir``."""
+
+    def __init__(self, data_dir: str | os.PathLike, database_url: Optional[str] = None, *, migrate: bool = True):
+        self.root = Path(data_dir).resolve()
+        self.matrices = self.root / "matrices"
+        self.results = self.root / "results"
+        self.uploads = self.root / "uploads"
+        for d in (self.matrices, self.results, self.uploads):
+            d.mkdir(parents=True, exist_ok=True)
+        self.database_url = database_url or default_url(self.root)
+        self.db: Database = database(self.database_url, migrated=migrate)
+
+    # -- health ----------------------------------------------------------------------------------
+    def check(self) -> None:
+        """Raise if the store cannot be written (the data directory) or read (the database)."""
+        atomic_write_bytes(self.root / ".readyz", now().encode())
+        with self.db.reading() as conn:
+            conn.execute(select(func.count()).select_from(t.jobs).where(t.jobs.c.id == "")).scalar()
+
+    # -- matrices --------------------------------------------------------------------------------
+    def new_upload_path(self) -> Path:
+        return self.uploads / f"{uuid.uuid4().hex}.part"
+
+    def remove_partial_uploads(self, older_than: float) -> int:
+        """Delete the partial uploads (``*.part`` and what the inspector wrote beside them) untouched for
+        ``older_than`` seconds: left by an API process that died mid-upload. Return how many."""
+        cutoff, n = time.time() - older_than, 0
+        for p in self.uploads.glob("*.part*"):
+            with contextlib.suppress(FileNotFoundError):
+                if p.is_file() and p.stat().st_mtime < cutoff:
+                    p.unlink()
+                    n += 1
+        return n
+
+    def add_matrix(self, owner: str, meta: dict, source: Path, *, move: bool) -> dict:
+        """Store ``source`` (moved or copied) as a new matrix; return its metadata (with ``id``)."""
+        mid = new_id("mat")
+        folder = self.matrices / mid
+        tmp_folder = self.matrices / f".{mid}.tmp"
+        tmp_folder.mkdir(parents=True)
+        fname = f"{meta['name']}.{meta['stored_format']}"
+        target = tmp_folder / fname
+        if move:
+            os.replace(source, target)
+        else:
+            shutil.copyfile(source, target)
+        meta = {**meta, "id": mid, "owner": owner, "file": fname, "bytes": target.stat().st_size,
+                "created_at": now()}
+        os.replace(tmp_folder, folder)
+        self.insert_matrix(meta)
+        return meta
+
+    def insert_matrix(self, meta: dict) -> bool:
+        """Record a matrix whose file is in place; False if its id is recorded already."""
+        try:
+            with self.db.writing() as conn:
+                conn.execute(insert(t.matrices).values(
+                    id=meta["id"], owner=meta["owner"], created_at=meta["created_at"], bytes=int(meta["bytes"]),
+                    source_job=meta.get("source_job"), meta=json.dumps(meta, allow_nan=False)))
+        except IntegrityError:
+            return False
+        return True
+
+    def get_matrix(self, mid: str) -> Optional[dict]:
+        if not valid_id(mid, "mat"):
+            return None
+        with self.db.reading() as conn:
+            text = conn.execute(select(t.matrices.c.meta).where(t.matrices.c.id == mid)).scalar()
+        return json.loads(text) if text is not None else None
+
+    def matrix_path(self, meta: dict) -> Path:
+        return self.matrices / meta["id"] / meta["file"]
+
+    def delete_matrix(self, mid: str) -> bool:
+        if not valid_id(mid, "mat"):
+            return False
+        with self.db.writing() as conn:
+            gone = conn.execute(delete(t.matrices).where(t.matrices.c.id == mid)).rowcount
+        folder = self.matrices / mid
+        if folder.is_dir():
+            trash = self.matrices / f".{mid}.{uuid.uuid4().hex[:8]}.deleted"
+            os.replace(folder, trash)
+            shutil.rmtree(trash, ignore_errors=True)
+        return bool(gone)
+
+    def iter_matrices(self, owner: Optional[str] = None) -> Iterator[dict]:
+        q = select(t.matrices.c.meta).order_by(t.matrices.c.created_at.desc(), t.matrices.c.id.desc())
+        if owner is not None:
+            q = q.where(t.matrices.c.owner == owner)
+        with self.db.reading() as conn:
+            rows = conn.execute(q).scalars().all()
+        for text in rows:
+            yield json.loads(text)
+
+    def drop_job_matrices(self, owner: str, job_id: str) -> int:
+        """Delete the matrices a job stored (``source_job``); return how many."""
+        with self.db.reading() as conn:
+            mine = conn.execute(select(t.matrices.c.id).where(t.matrices.c.owner == owner,
+                                                              t.matrices.c.source_job == job_id)).scalars().all()
+        for mid in mine:
+            self.delete_matrix(mid)
+        return len(mine)
+
+    def stored_bytes(self, owner: str) -> int:
+        with self.db.reading() as conn:
+            return int(conn.execute(select(func.coalesce(func.sum(t.matrices.c.bytes), 0))
+                                    .where(t.matrices.c.owner == owner)).scalar())
+
+    # -- jobs ------------------------------------------------------------------------------------
+    def _read(self, conn: Connection, jid: str, *, lock: bool = False) -> Optional[dict]:
+        q = select(t.jobs).where(t.jobs.c.id == jid)
+        row = conn.execute(q.with_for_update() if lock else q).first()
+        if row is None:
+            return None
+        chunk_rows = conn.execute(select(t.chunks).where(t.chunks.c.job_id == jid)).all() \
+            if row.chunks_of is not None else ()
+        return _record(row, chunk_rows)
+
+    def _write(self, conn: Connection, old: dict, new: dict) -> None:
+        """Write ``new`` over ``old`` (read in this transaction): the row, its chunk states and attempts."""
+        conn.execute(update(t.jobs).where(t.jobs.c.id == old["id"])
+                     .values(**_row(new), version=t.jobs.c.version + 1))
+        if (old.get("chunks") or None) != (new.get("chunks") or None):
+            self._write_chunks(conn, new)
+        self._write_attempts(conn, old, new)
+
+    @staticmethod
+    def _write_chunks(conn: Connection, rec: dict) -> None:
+        jid, chunks = rec["id"], rec.get("chunks") or {}
+        done, started = set(chunks.get("done", [])), set(chunks.get("started", []))
+        have = {r.chunk: r.state for r in conn.execute(select(t.chunks).where(t.chunks.c.job_id == jid))}
+        want = {i: ("done" if i in done else "started") for i in done | started}
+        gone = [i for i in have if i not in want]
+        if gone:
+            conn.execute(delete(t.chunks).where(t.chunks.c.job_id == jid, t.chunks.c.chunk.in_(gone)))
+        for i, state in want.items():
+            if i not in have:
+                conn.execute(insert(t.chunks).values(job_id=jid, chunk=int(i), state=state))
+            elif have[i] != state:
+                conn.execute(update(t.chunks).where(t.chunks.c.job_id == jid, t.chunks.c.chunk == i)
+                             .values(state=state))
+
+    @staticmethod
+    def _write_attempts(conn: Connection, old: dict, new: dict) -> None:
+        """A start (attempts up) opens an attempt row; leaving ``running`` closes the latest."""
+        n_old, n_new = int(old.get("attempts") or 0), int(new.get("attempts") or 0)
+        if n_new > n_old:
+            conn.execute(insert(t.attempts).values(job_id=new["id"], attempt=n_new,
+                                                   started_at=new.get("started_at") or now(),
+                                                   runner=new.get("runner")))
+        if old["status"] == JobStatus.RUNNING.value and new["status"] != JobStatus.RUNNING.value and n_new:
+            outcome = "requeued" if new["status"] == JobStatus.QUEUED.value else new["status"]
+            conn.execute(update(t.attempts).where(t.attempts.c.job_id == new["id"], t.attempts.c.attempt == n_new,
+                                                  t.attempts.c.ended_at.is_(None))
+                         .values(ended_at=now(), outcome=outcome))
+
+    def create_job(self, owner: str, spec: dict, job_id: Optional[str] = None) -> dict:
+        """A new queued job record; see :meth:`create_job_once` for an id that another request may create."""
+        rec, _ = self.create_job_once(owner, spec, job_id or new_id("job"))
+        return rec
+
+    def create_job_once(self, owner: str, spec: dict, job_id: str, *,
+                        idempotency: Optional[tuple[str, str]] = None) -> tuple[dict, bool]:
+        """Create the record of ``job_id`` (queued, its message pending in the outbox) unless it exists:
+        (record, created). With ``idempotency`` = (key, spec sha256) the key is bound to the job in the same
+        transaction; a key bound already returns that binding's job (see :meth:`idempotent_job`)."""
+        rec = new_record(owner, spec, job_id)
+        try:
+            with self.db.writing() as conn:
+                conn.execute(insert(t.jobs).values(id=job_id, **_row(rec), version=1))
+                if idempotency is not None:
+                    key, spec_hash = idempotency
+                    conn.execute(insert(t.idempotency).values(owner=owner, key_sha256=_key_hash(key),
+                                                              job_id=job_id, spec_sha256=spec_hash,
+                                                              created_at=rec["created_at"]))
+        except IntegrityError:
+            return self.get_job(job_id), False
+        return rec, True
+
+    def import_jobs(self, records: Iterable[dict]) -> int:
+        """Insert whole job records (a migration, a benchmark) in one transaction, skipping ids recorded
+        already; return how many were inserted."""
+        recs = list(records)
+        if not recs:
+            return 0
+        with self.db.writing() as conn:
+            have = set(conn.execute(select(t.jobs.c.id).where(t.jobs.c.id.in_([r["id"] for r in recs])))
+                       .scalars())
+            fresh = [r for r in recs if r["id"] not in have]
+            if fresh:
+                conn.execute(insert(t.jobs), [{"id": r["id"], **_row(r), "version": 1} for r in fresh])
+        return len(fresh)
+
+    def job_version(self, jid: str) -> Optional[int]:
+        """Changes whenever the job record is rewritten (one indexed read); None for an unknown id."""
+        if not valid_id(jid, "job"):
+            return None
+        with self.db.reading() as conn:
+            return conn.execute(select(t.jobs.c.version).where(t.jobs.c.id == jid)).scalar()
+
+    def get_job(self, jid: str) -> Optional[dict]:
+        if not valid_id(jid, "job"):
+            return None
+        with self.db.reading() as conn:
+            return self._read(conn, jid)
+
+    def update_job(self, jid: str, fn: Callable[[dict], Optional[dict]]) -> Optional[dict]:
+        """One transaction: read the record with the write lock, ``fn(record)`` edits it in place (or returns
+        a new one), write it back; return the stored record, or None for an unknown id. ``fn`` runs once."""
+        if not valid_id(jid, "job"):
+            return None
+        with self.db.writing() as conn:
+            old = self._read(conn, jid, lock=True)
+            if old is None:
+                return None
+            rec = json.loads(json.dumps(old))
+            new = fn(rec)
+            rec = rec if new is None else new
+            if rec != old:
+                self._write(conn, old, rec)
+            return rec
+
+    def beat(self, jid: str) -> Optional[str]:
+        """Renew a running job's heartbeat (one conditional UPDATE); return its status (None: unknown)."""
+        if not valid_id(jid, "job"):
+            return None
+        with self.db.writing() as conn:
+            n = conn.execute(update(t.jobs).where(t.jobs.c.id == jid, t.jobs.c.status == JobStatus.RUNNING.value)
+                             .values(heartbeat_at=now(), version=t.jobs.c.version + 1)).rowcount
+            if n:
+                return JobStatus.RUNNING.value
+            return conn.execute(select(t.jobs.c.status).where(t.jobs.c.id == jid)).scalar()
+
+    def mark_sent(self, jid: str) -> None:
+        """The job's message reached the broker: the outbox entry is sent (if the job still waits)."""
+        with self.db.writing() as conn:
+            conn.execute(update(t.jobs).where(t.jobs.c.id == jid, t.jobs.c.outbox.is_not(None))
+                         .values(outbox=Outbox.SENT.value, sent_at=now()))
+
+    def outbox_due(self, pending_after: float, resend_after: float, limit: int = 500) -> list[str]:
+        """Queued jobs whose message must be sent (again): pending for ``pending_after`` seconds (the
+        process that recorded it died before sending), or sent ``resend_after`` seconds ago and never
+        started (the broker lost it)."""
+        c = t.jobs.c
+        q = (select(c.id).where(c.status == JobStatus.QUEUED.value, or_(
+            (c.outbox == Outbox.PENDING.value) & (c.created_at < ago(pending_after)),
+            (c.outbox == Outbox.PENDING.value) & (c.sent_at < ago(pending_after)),
+            (c.outbox == Outbox.SENT.value) & (c.sent_at < ago(resend_after))))
+             .order_by(c.created_at).limit(limit))
+        with self.db.reading() as conn:
+            return list(conn.execute(q).scalars())
+
+    def running_jobs(self) -> list[dict]:
+        """Every running job (the sweeper's work; the status index: finished jobs cost nothing)."""
+        with self.db.reading() as conn:
+            ids = conn.execute(select(t.jobs.c.id).where(t.jobs.c.status == JobStatus.RUNNING.value)).scalars().all()
+            return [r for r in (self._read(conn, jid) for jid in ids) if r is not None]
+
+    def claim_chunk(self, jid: str, chunk: int, runner: str, host: str) -> Claim:
+        """A delivered chunk message takes chunk ``chunk`` of a running chunked job: a first start, or a
+        redelivery whose earlier runner died on this host (run again at once); a chunk done, or started by
+        a runner that may be alive, is not run twice."""
+        with self.db.writing() as conn:
+            rec = self._read(conn, jid, lock=True)
+            if rec is None or rec["status"] != JobStatus.RUNNING.value or not rec.get("chunks"):
+                return Claim(False, rec)
+            row = conn.execute(select(t.chunks).where(t.chunks.c.job_id == jid, t.chunks.c.chunk == chunk)).first()
+            retaken = row is not None and row.state == "started" and runner_dead(row.runner, host)
+            if row is not None and not retaken:
+                return Claim(False, rec)
+            if row is None:
+                conn.execute(insert(t.chunks).values(job_id=jid, chunk=int(chunk), state="started", runner=runner))
+            else:
+                conn.execute(update(t.chunks).where(t.chunks.c.job_id == jid, t.chunks.c.chunk == chunk)
+                             .values(runner=runner))
+            conn.execute(update(t.jobs).where(t.jobs.c.id == jid).values(heartbeat_at=now(),
+                                                                          version=t.jobs.c.version + 1))
+            return Claim(True, self._read(conn, jid), retaken)
+
+    def iter_jobs(self, owner: Optional[str] = None) -> Iterator[dict]:
+        q = select(t.jobs.c.id).order_by(t.jobs.c.created_at)
+        if owner is not None:
+            q = q.where(t.jobs.c.owner == owner)
+        with self.db.reading() as conn:
+            ids = conn.execute(q).scalars().all()
+        for jid in ids:
+            rec = self.get_job(jid)
+            if rec is not None:
+                yield rec
+
+    def list_jobs(self, owner: str, limit: int = 50, offset: int = 0,
+                  status: Optional[str] = None) -> tuple[list[dict], int]:
+        """The owner's jobs newest first (the owner+created index) and their total."""
+        c = t.jobs.c
+        where = [c.owner == owner] + ([c.status == str(status)] if status is not None else [])
+        with self.db.reading() as conn:
+            total = int(conn.execute(select(func.count()).select_from(t.jobs).where(*where)).scalar())
+            rows = conn.execute(select(t.jobs).where(*where).order_by(c.created_at.desc(), c.id.desc())
+                                .limit(limit).offset(offset)).all()
+            recs = [_record(r, conn.execute(select(t.chunks).where(t.chunks.c.job_id == r.id)).all()
+                            if r.chunks_of is not None else ()) for r in rows]
+        return recs, total
+
+    def active_jobs(self, owner: str) -> int:
+        with self.db.reading() as conn:
+            return int(conn.execute(select(func.count()).select_from(t.jobs)
+                                    .where(t.jobs.c.owner == owner, t.jobs.c.status.in_(ACTIVE))).scalar())
+
+    def attempts_of(self, jid: str) -> list[dict]:
+        """The job's attempts, first first: attempt, started_at, ended_at, outcome, runner."""
+        with self.db.reading() as conn:
+            return [dict(r._mapping) for r in conn.execute(
+                select(t.attempts).where(t.attempts.c.job_id == jid).order_by(t.attempts.c.attempt))]
+
+    # -- results ---------------------------------------------------------------------------------
+    def put_result(self, jid: str, result: dict) -> None:
+        atomic_write_json(self.results / f"{jid}.json", result)
+
+    def _partial_path(self, jid: str, chunk: int) -> Path:
+        return self.results / f"{jid}.chunk{int(chunk)}.json"
+
+    def put_partial(self, jid: str, chunk: int, result: dict) -> None:
+        """The partial result of one chunk of a job's frequency response."""
+        atomic_write_json(self._partial_path(jid, chunk), result)
+
+    def get_partial(self, jid: str, chunk: int) -> Optional[dict]:
+        return _read_json(self._partial_path(jid, chunk))
+
+    def drop_partials(self, jid: str) -> None:
+        for p in self.results.glob(f"{jid}.chunk*.json"):
+            p.unlink(missing_ok=True)
+
+    def result_path(self, jid: str) -> Optional[Path]:
+        if not valid_id(jid, "job"):
+            return None
+        p = self.results / f"{jid}.json"
+        return p if p.is_file() else None
+
+    def get_result(self, jid: str) -> Optional[dict]:
+        p = self.result_path(jid)
+        return _read_json(p) if p else None
+
+    # -- idempotency -----------------------------------------------------------------------------
+    def idempotent_job(self, owner: str, key: str) -> Optional[dict]:
+        """The binding of (owner, Idempotency-Key): {"job_id", "spec_sha256"}, or None."""
+        with self.db.reading() as conn:
+            row = conn.execute(select(t.idempotency.c.job_id, t.idempotency.c.spec_sha256).where(
+                t.idempotency.c.owner == owner, t.idempotency.c.key_sha256 == _key_hash(key))).first()
+        return {"job_id": row.job_id, "spec_sha256": row.spec_sha256} if row else None
+
+
+def _key_hash(key: str) -> str:
+    return hashlib.sha256(key.encode("utf-8")).hexdigest()

@@ -1,0 +1,79 @@
+"""The record tables (SQLAlchemy Core). The schema itself is created by the Alembic migrations in
+``jobs/migrations``; these definitions are what the store queries. Times are UTC ISO-8601 strings with
+microseconds (a fixed width, so they sort and compare as text on every backend)."""
+from __future__ import annotations
+
+from sqlalchemy import (BigInteger, Boolean, Column, Float, ForeignKey, Index, Integer, MetaData, String, Table, Text,
+                        UniqueConstraint)
+
+metadata = MetaData()
+TIME = String(40)
+
+jobs = Table(
+    "jobs", metadata,
+    Column("id", String(40), primary_key=True),
+    Column("owner", String(200), nullable=False),
+    Column("status", String(16), nullable=False),
+    Column("name", Text),
+    Column("spec", Text, nullable=False),                 # the validated spec, JSON
+    Column("progress_stage", Text, nullable=False),
+    Column("progress_fraction", Float, nullable=False),
+    Column("error_code", String(64)),
+    Column("error_message", Text),
+    Column("created_at", TIME, nullable=False),
+    Column("started_at", TIME),
+    Column("finished_at", TIME),
+    Column("heartbeat_at", TIME),
+    Column("attempts", Integer, nullable=False),
+    Column("runner", String(300)),                        # host/pid of the process running it
+    Column("outbox", String(8)),                          # Outbox: pending, sent, or NULL once started
+    Column("sent_at", TIME),
+    Column("chunks_of", Integer),
+    Column("chunks_dispatched_at", TIME),
+    Column("joining", Boolean, nullable=False),
+    Column("version", Integer, nullable=False),           # +1 at every write (long-poll change test)
+    Index("ix_jobs_owner_created", "owner", "created_at", "id"),
+    Index("ix_jobs_owner_status_created", "owner", "status", "created_at", "id"),
+    Index("ix_jobs_status_heartbeat", "status", "heartbeat_at"),
+    Index("ix_jobs_status_outbox_sent", "status", "outbox", "sent_at"),
+)
+
+chunks = Table(
+    "job_chunks", metadata,
+    Column("job_id", String(40), ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True),
+    Column("chunk", Integer, primary_key=True),
+    Column("state", String(8), nullable=False),           # started | done
+    Column("runner", String(300)),
+)
+
+attempts = Table(
+    "job_attempts", metadata,
+    Column("job_id", String(40), ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True),
+    Column("attempt", Integer, primary_key=True),
+    Column("started_at", TIME, nullable=False),
+    Column("ended_at", TIME),
+    Column("outcome", String(32)),                        # a terminal status, or "requeued"
+    Column("runner", String(300)),
+)
+
+matrices = Table(
+    "matrices", metadata,
+    Column("id", String(40), primary_key=True),
+    Column("owner", String(200), nullable=False),
+    Column("created_at", TIME, nullable=False),
+    Column("bytes", BigInteger, nullable=False),
+    Column("source_job", String(40)),
+    Column("meta", Text, nullable=False),                 # the whole metadata, JSON
+    Index("ix_matrices_owner_created", "owner", "created_at", "id"),
+    Index("ix_matrices_source_job", "source_job"),
+)
+
+idempotency = Table(
+    "idempotency_keys", metadata,
+    Column("owner", String(200), primary_key=True),
+    Column("key_sha256", String(64), primary_key=True),
+    Column("job_id", String(40), nullable=False),
+    Column("spec_sha256", String(64), nullable=False),
+    Column("created_at", TIME, nullable=False),
+    UniqueConstraint("job_id", name="uq_idempotency_job"),
+)
