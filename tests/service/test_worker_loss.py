@@ -1,4 +1,5 @@
-"""Worker loss: a worker SIGKILLed mid-job, the job finishing on a second worker; the attempt limit."""
+"""Worker loss: a worker SIGKILLed mid-job, the job finishing on a second worker (SQLite and PostgreSQL
+records); the attempt limit."""
 from __future__ import annotations
 
 import os
@@ -31,7 +32,7 @@ def slow_spec_ids(tmp_path):
                       "cases": [{"name": f"case{i}"} for i in range(8)]}
 
 
-def test_sigkilled_worker_job_finishes_on_second_worker(redis_env, tmp_path_factory, slow_spec_ids):
+def test_sigkilled_worker_job_finishes_on_second_worker(redis_env, database_url, tmp_path_factory, slow_spec_ids):
     from fastapi.testclient import TestClient
 
     from service.main import create_app
@@ -41,8 +42,9 @@ def test_sigkilled_worker_job_finishes_on_second_worker(redis_env, tmp_path_fact
     logs = tmp_path_factory.mktemp("killlogs")
     queue = f"freefree-kill-{uuid.uuid4().hex[:8]}"
     settings = Settings(_env_file=None, broker_url=redis_env["broker_url"], queue=queue, data_dir=data,
-                        heartbeat_seconds=0.3, stale_after_seconds=3.0)
-    env = base_env(FREEFREE_BROKER_URL=redis_env["broker_url"], FREEFREE_QUEUE=queue, FREEFREE_HEARTBEAT_SECONDS=0.3)
+                        heartbeat_seconds=0.3, stale_after_seconds=3.0, database_url=database_url)
+    env = base_env(FREEFREE_BROKER_URL=redis_env["broker_url"], FREEFREE_QUEUE=queue, FREEFREE_HEARTBEAT_SECONDS=0.3,
+                   **({"FREEFREE_DATABASE_URL": database_url} if database_url else {}))
     cmd = [sys.executable, "-m", "cli.main", "worker", "--data-dir", str(data), "--concurrency", "1"]
     first = start(cmd, env, logs / "first.log")
     second = None
@@ -73,6 +75,7 @@ def test_sigkilled_worker_job_finishes_on_second_worker(redis_env, tmp_path_fact
             job = wait_job(c, jid, timeout=5)
             assert job["status"] == "succeeded", job
             assert job["attempts"] == 2, job
+            assert [a["outcome"] for a in st.attempts_of(jid)] == ["requeued", "succeeded"]
             assert len(c.get(f"/v1/jobs/{jid}/result").json()["cases"]) == 8
     finally:
         stop(first)
