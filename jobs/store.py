@@ -279,9 +279,12 @@ class Store:
         return _record(row, chunk_rows)
 
     def _write(self, conn: Connection, old: dict, new: dict) -> None:
-        """Write ``new`` over ``old`` (read in this transaction): the row, its chunk states and attempts."""
+        """Write ``new`` over ``old`` (read in this transaction): the row, its chunk states, attempts and
+        the owner's counts."""
         conn.execute(update(t.jobs).where(t.jobs.c.id == old["id"])
                      .values(**_row(new), version=t.jobs.c.version + 1))
+        if old["status"] != new["status"]:
+            _count(conn, {(old["owner"], old["status"]): -1, (new["owner"], new["status"]): 1})
         if (old.get("chunks") or None) != (new.get("chunks") or None):
             self._write_chunks(conn, new)
         self._write_attempts(conn, old, new)
@@ -330,6 +333,7 @@ class Store:
         try:
             with self.db.writing() as conn:
                 conn.execute(insert(t.jobs).values(id=job_id, **_row(rec), version=1))
+                _count(conn, {(owner, rec["status"]): 1})
                 if idempotency is not None:
                     key, spec_hash = idempotency
                     conn.execute(insert(t.idempotency).values(owner=owner, key_sha256=_key_hash(key),
@@ -351,6 +355,10 @@ class Store:
             fresh = [r for r in recs if r["id"] not in have]
             if fresh:
                 conn.execute(insert(t.jobs), [{"id": r["id"], **_row(r), "version": 1} for r in fresh])
+                deltas: dict[tuple[str, str], int] = {}
+                for r in fresh:
+                    deltas[(r["owner"], r["status"])] = deltas.get((r["owner"], r["status"]), 0) + 1
+                _count(conn, deltas)
         return len(fresh)
 
     def job_version(self, jid: str) -> Optional[int]:
@@ -456,7 +464,7 @@ class Store:
         c = t.jobs.c
         where = [c.owner == owner] + ([c.status == str(status)] if status is not None else [])
         with self.db.reading() as conn:
-            total = int(conn.execute(select(func.count()).select_from(t.jobs).where(*where)).scalar())
+            total = _counted(conn, owner, [str(status)] if status is not None else None)
             rows = conn.execute(select(t.jobs).where(*where).order_by(c.created_at.desc(), c.id.desc())
                                 .limit(limit).offset(offset)).all()
             recs = [_record(r, conn.execute(select(t.chunks).where(t.chunks.c.job_id == r.id)).all()
@@ -465,8 +473,7 @@ class Store:
 
     def active_jobs(self, owner: str) -> int:
         with self.db.reading() as conn:
-            return int(conn.execute(select(func.count()).select_from(t.jobs)
-                                    .where(t.jobs.c.owner == owner, t.jobs.c.status.in_(ACTIVE))).scalar())
+            return _counted(conn, owner, list(ACTIVE))
 
     def attempts_of(self, jid: str) -> list[dict]:
         """The job's attempts, first first: attempt, started_at, ended_at, outcome, runner."""
@@ -509,6 +516,27 @@ class Store:
             row = conn.execute(select(t.idempotency.c.job_id, t.idempotency.c.spec_sha256).where(
                 t.idempotency.c.owner == owner, t.idempotency.c.key_sha256 == _key_hash(key))).first()
         return {"job_id": row.job_id, "spec_sha256": row.spec_sha256} if row else None
+
+
+def _count(conn: Connection, deltas: dict[tuple[str, str], int]) -> None:
+    """Add ``deltas`` to the (owner, status) counts, rows in sorted order (two transactions that move jobs
+    between the same statuses take the rows' locks in one order: no deadlock)."""
+    if conn.dialect.name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as upsert
+    else:
+        from sqlalchemy.dialects.sqlite import insert as upsert
+    for (owner, status), delta in sorted(deltas.items()):
+        if delta:
+            stmt = upsert(t.job_counts).values(owner=owner, status=str(status), n=delta)
+            conn.execute(stmt.on_conflict_do_update(index_elements=["owner", "status"],
+                                                    set_={"n": t.job_counts.c.n + delta}))
+
+
+def _counted(conn: Connection, owner: str, statuses: Optional[list[str]]) -> int:
+    q = select(func.coalesce(func.sum(t.job_counts.c.n), 0)).where(t.job_counts.c.owner == owner)
+    if statuses is not None:
+        q = q.where(t.job_counts.c.status.in_(statuses))
+    return int(conn.execute(q).scalar())
 
 
 def _key_hash(key: str) -> str:

@@ -77,3 +77,12 @@ idempotency = Table(
     Column("created_at", TIME, nullable=False),
     UniqueConstraint("job_id", name="uq_idempotency_job"),
 )
+
+# jobs per (owner, status), kept in the transactions that change them: a listing's total and the active
+# count under a concurrency limit read one or two rows, not every record of the owner
+job_counts = Table(
+    "job_counts", metadata,
+    Column("owner", String(200), primary_key=True),
+    Column("status", String(16), primary_key=True),
+    Column("n", BigInteger, nullable=False),
+)

@@ -35,27 +35,29 @@ def postgres_up() -> bool:
         return False
 
 
-def fresh_pg_url() -> str:
-    """A PostgreSQL URL whose records live in a schema of their own (one per test: no shared rows)."""
-    import uuid
-
+def _pg(sql: str) -> None:
     import sqlalchemy as sa
-    schema = f"t_{uuid.uuid4().hex[:12]}"
     engine = sa.create_engine(PG_BASE)
     with engine.begin() as conn:
-        conn.exec_driver_sql(f"CREATE SCHEMA {schema}")
+        conn.exec_driver_sql(sql)
     engine.dispose()
-    return f"{PG_BASE}?options=-csearch_path%3D{schema}"
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
 def database_url(request):
     """None (the SQLite default) or a fresh PostgreSQL schema; the PostgreSQL case skips without one."""
     if request.param == "sqlite":
-        return None
+        yield None
+        return
     if not postgres_up():
         pytest.skip("no PostgreSQL on 127.0.0.1:5432")
-    return fresh_pg_url()
+    import uuid
+    schema = f"t_{uuid.uuid4().hex[:12]}"          # the test's records in a schema of their own
+    _pg(f"CREATE SCHEMA {schema}")
+    yield f"{PG_BASE}?options=-csearch_path%3D{schema}"
+    from jobs.db import close_all
+    close_all()
+    _pg(f"DROP SCHEMA {schema} CASCADE")
 
 
 @pytest.fixture
