@@ -158,6 +158,21 @@ def serve(host: str, port: int, data_dir: Optional[str], concurrency: int = 1) -
     return 0
 
 
+# -- migrate-store ----------------------------------------------------------------------------------
+def migrate_store(data_dir: str) -> int:
+    from jobs.legacy import import_file_store
+    if not Path(data_dir).is_dir():
+        raise InputError(f"{data_dir}: no such data directory")
+    settings = _settings(data_dir)
+    report = import_file_store(settings.data_path, settings.store())
+    for problem in report.problems:
+        print(f"freefree migrate-store: skipped {problem}", file=sys.stderr)
+    print(f"freefree migrate-store: imported {report.jobs} jobs, {report.matrices} matrices, {report.keys} "
+          f"idempotency keys into {_redact(settings.store().database_url)}" +
+          (f"; {report.skipped} files skipped" if report.skipped else ""))
+    return 0
+
+
 # -- submit -----------------------------------------------------------------------------------------
 def _slot(spec: dict, key: str) -> tuple[dict, str]:
     """The dict and field that hold the reference named ``key`` by :meth:`JobSpec.references`

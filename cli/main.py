@@ -158,6 +158,11 @@ def cmd_worker(args) -> int:
     return worker(args.data_dir, args.concurrency, args.pool, args.loglevel)
 
 
+def cmd_migrate_store(args) -> int:
+    from cli.commands import migrate_store
+    return migrate_store(args.data_dir)
+
+
 def cmd_submit(args) -> int:
     from cli.commands import submit
     return submit(args.spec, args.server, args.api_key, args.output, timeout=args.timeout)
@@ -205,6 +210,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="prefork (default) enforces time limits and survives a killed job")
     wrk.add_argument("--loglevel", default="info")
     wrk.set_defaults(func=cmd_worker)
+    mig = sub.add_parser("migrate-store", help="import a data directory of the file store (jobs/*.json, "
+                         "matrices/, idempotency/) into the record database; safe to run again")
+    mig.add_argument("--data-dir", required=True, help="the data directory (its database: FREEFREE_DATABASE_URL, "
+                     "default the SQLite file in it)")
+    mig.set_defaults(func=cmd_migrate_store)
     sbm = sub.add_parser("submit", help="upload a spec's files to a server, run it there, write the result")
     sbm.add_argument("spec", help="job spec JSON (matrix paths relative to its folder)")
     sbm.add_argument("--server", required=True, help="e.g. http://127.0.0.1:8000")

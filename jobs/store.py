@@ -15,7 +15,6 @@ submissions with one Idempotency-Key end in one consistent record. Unknown or ma
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import hashlib
 import json
 import os
@@ -28,31 +27,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Optional
 
-from sqlalchemy import delete, func, insert, or_, select, update
+from sqlalchemy import delete, func, insert, or_, select, text, update
 from sqlalchemy.engine import Connection
 from sqlalchemy.exc import IntegrityError
 
 from jobs import tables as t
+from jobs.beat import BEAT_SQL
+from jobs.clock import ago, now, parse_time
 from jobs.db import Database, database, default_url
+from jobs.paging import Cursor
 from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
 
-__all__ = ["ACTIVE", "TERMINAL", "ID_RE", "Store", "now", "parse_time", "new_id", "valid_id",
+__all__ = ["ACTIVE", "TERMINAL", "ID_RE", "Store", "now", "ago", "parse_time", "new_id", "valid_id",
            "atomic_write_bytes", "atomic_write_json", "Claim"]
 
 ID_RE = re.compile(r"^(mat|job)_[0-9a-f]{32}$")
-
-
-def now() -> str:
-    """UTC now as ISO-8601 with microseconds (fixed width: compares as text)."""
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
-
-
-def ago(seconds: float) -> str:
-    return (_dt.datetime.now(_dt.timezone.utc) - _dt.timedelta(seconds=seconds)).isoformat(timespec="microseconds")
-
-
-def parse_time(s: Optional[str]) -> Optional[_dt.datetime]:
-    return _dt.datetime.fromisoformat(s) if s else None
 
 
 def new_id(kind: str) -> str:
@@ -254,6 +243,17 @@ class Store:
         for text in rows:
             yield json.loads(text)
 
+    def list_matrices(self, owner: str, limit: int = 50,
+                      after: Optional[Cursor] = None) -> tuple[list[dict], int]:
+        """The owner's matrices newest first, after the cursor ``after`` if given, and their total."""
+        c = t.matrices.c
+        where = [c.owner == owner] + ([after.before(c.created_at, c.id)] if after is not None else [])
+        with self.db.reading() as conn:
+            total = int(conn.execute(select(func.count()).select_from(t.matrices).where(c.owner == owner)).scalar())
+            rows = conn.execute(select(c.meta).where(*where).order_by(c.created_at.desc(), c.id.desc())
+                                .limit(limit)).scalars().all()
+        return [json.loads(m) for m in rows], total
+
     def drop_job_matrices(self, owner: str, job_id: str) -> int:
         """Delete the matrices a job stored (``source_job``); return how many."""
         with self.db.reading() as conn:
@@ -336,7 +336,7 @@ class Store:
                 _count(conn, {(owner, rec["status"]): 1})
                 if idempotency is not None:
                     key, spec_hash = idempotency
-                    conn.execute(insert(t.idempotency).values(owner=owner, key_sha256=_key_hash(key),
+                    conn.execute(insert(t.idempotency).values(owner=owner, key_sha256=_key_hash(owner, key),
                                                               job_id=job_id, spec_sha256=spec_hash,
                                                               created_at=rec["created_at"]))
         except IntegrityError:
@@ -355,6 +355,9 @@ class Store:
             fresh = [r for r in recs if r["id"] not in have]
             if fresh:
                 conn.execute(insert(t.jobs), [{"id": r["id"], **_row(r), "version": 1} for r in fresh])
+                for r in fresh:
+                    if r.get("chunks"):
+                        self._write_chunks(conn, r)
                 deltas: dict[tuple[str, str], int] = {}
                 for r in fresh:
                     deltas[(r["owner"], r["status"])] = deltas.get((r["owner"], r["status"]), 0) + 1
@@ -395,8 +398,7 @@ class Store:
         if not valid_id(jid, "job"):
             return None
         with self.db.writing() as conn:
-            n = conn.execute(update(t.jobs).where(t.jobs.c.id == jid, t.jobs.c.status == JobStatus.RUNNING.value)
-                             .values(heartbeat_at=now(), version=t.jobs.c.version + 1)).rowcount
+            n = conn.execute(text(BEAT_SQL.format(now=":now", id=":id")), {"now": now(), "id": jid}).rowcount
             if n:
                 return JobStatus.RUNNING.value
             return conn.execute(select(t.jobs.c.status).where(t.jobs.c.id == jid)).scalar()
@@ -458,11 +460,13 @@ class Store:
             if rec is not None:
                 yield rec
 
-    def list_jobs(self, owner: str, limit: int = 50, offset: int = 0,
-                  status: Optional[str] = None) -> tuple[list[dict], int]:
-        """The owner's jobs newest first (the owner+created index) and their total."""
+    def list_jobs(self, owner: str, limit: int = 50, offset: int = 0, status: Optional[str] = None,
+                  after: Optional[Cursor] = None) -> tuple[list[dict], int]:
+        """The owner's jobs newest first (the owner+created index), after the cursor ``after`` if given, and
+        their total."""
         c = t.jobs.c
-        where = [c.owner == owner] + ([c.status == str(status)] if status is not None else [])
+        where = [c.owner == owner] + ([c.status == str(status)] if status is not None else []) + \
+            ([after.before(c.created_at, c.id)] if after is not None else [])
         with self.db.reading() as conn:
             total = _counted(conn, owner, [str(status)] if status is not None else None)
             rows = conn.execute(select(t.jobs).where(*where).order_by(c.created_at.desc(), c.id.desc())
@@ -510,11 +514,21 @@ class Store:
         return _read_json(p) if p else None
 
     # -- idempotency -----------------------------------------------------------------------------
+    def import_idempotency(self, owner: str, key_sha256: str, job_id: str, spec_sha256: str) -> bool:
+        """Record a binding known by its hash (a migration); False if that key or job is bound already."""
+        try:
+            with self.db.writing() as conn:
+                conn.execute(insert(t.idempotency).values(owner=owner, key_sha256=key_sha256, job_id=job_id,
+                                                          spec_sha256=spec_sha256, created_at=now()))
+        except IntegrityError:
+            return False
+        return True
+
     def idempotent_job(self, owner: str, key: str) -> Optional[dict]:
         """The binding of (owner, Idempotency-Key): {"job_id", "spec_sha256"}, or None."""
         with self.db.reading() as conn:
             row = conn.execute(select(t.idempotency.c.job_id, t.idempotency.c.spec_sha256).where(
-                t.idempotency.c.owner == owner, t.idempotency.c.key_sha256 == _key_hash(key))).first()
+                t.idempotency.c.owner == owner, t.idempotency.c.key_sha256 == _key_hash(owner, key))).first()
         return {"job_id": row.job_id, "spec_sha256": row.spec_sha256} if row else None
 
 
@@ -539,5 +553,6 @@ def _counted(conn: Connection, owner: str, statuses: Optional[list[str]]) -> int
     return int(conn.execute(q).scalar())
 
 
-def _key_hash(key: str) -> str:
-    return hashlib.sha256(key.encode("utf-8")).hexdigest()
+def _key_hash(owner: str, key: str) -> str:
+    """sha256 of owner NUL key: the name the file store gave the binding, so a migrated key finds its job."""
+    return hashlib.sha256(f"{owner}\0{key}".encode("utf-8")).hexdigest()

@@ -24,6 +24,18 @@ def not_found(what: str, id_: str) -> ApiError:
     return ApiError(404, "not_found", f"no {what} with id {id_!r}")
 
 
+def page_cursor(token: Optional[str]):
+    """The cursor a ``page_token`` query parameter names (None without one); a token this service did not
+    give out is a 422."""
+    from jobs.paging import BadPageToken, Cursor
+    if token is None:
+        return None
+    try:
+        return Cursor.parse(token)
+    except BadPageToken as exc:
+        raise ApiError(422, "invalid_input", str(exc)) from None
+
+
 def _body(code: str, message: str, **extra) -> dict:
     return {"code": code, "message": message, **extra}
 

@@ -19,8 +19,9 @@ from schemas.errors import ErrorBody
 from schemas.spec import JobSpec, split_reference_key
 from service.dependencies import principal, store
 from jobs import outbox
+from jobs.paging import next_cursor
 from jobs.store import ACTIVE, TERMINAL, Store, new_id, now
-from service.errors import ApiError, not_found
+from service.errors import ApiError, not_found, page_cursor
 from worker.celery_app import TASK_NAME
 from worker.tasks import is_stale, reap_job
 
@@ -57,6 +58,7 @@ class JobList(BaseModel):
     total: int
     limit: int
     offset: int
+    next_page_token: Optional[str] = None
 
 
 def public(rec: dict) -> dict:
@@ -339,9 +341,13 @@ async def _next_change(request: Request, st: Store, rec: dict, wait: float) -> d
 @router.get("", response_model=JobList, responses=ERRORS, summary="The caller's jobs, newest first")
 def list_jobs(who: str = Depends(principal), st: Store = Depends(store),
               limit: int = Query(50, ge=1, le=1000), offset: int = Query(0, ge=0, le=10 ** 9),
-              status: Optional[Literal["queued", "running", "succeeded", "failed", "cancelled"]] = None):
-    recs, total = st.list_jobs(who, limit, offset, status)
-    return {"jobs": [public(r) for r in recs], "total": total, "limit": limit, "offset": offset}
+              status: Optional[Literal["queued", "running", "succeeded", "failed", "cancelled"]] = None,
+              page_token: Optional[str] = Query(None, max_length=200, description="the next_page_token of the "
+                                                "page before (an indexed read however deep; use instead of offset)")):
+    after = page_cursor(page_token)
+    recs, total = st.list_jobs(who, limit + 1, offset, status, after)
+    return {"jobs": [public(r) for r in recs[:limit]], "total": total, "limit": limit, "offset": offset,
+            "next_page_token": next_cursor(recs, limit, len(recs) > limit)}
 
 
 @router.get("/{job_id}", response_model=JobStatus, responses=ERRORS,

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Optional
 
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel
 
 from freefree.errors import InputError
@@ -11,7 +11,8 @@ from schemas.errors import ErrorBody
 from service import matrices as mx
 from service import uploads
 from service.dependencies import principal, store
-from service.errors import ApiError, not_found
+from jobs.paging import next_cursor
+from service.errors import ApiError, not_found, page_cursor
 from worker.inspect import choose_format
 from jobs.store import Store
 
@@ -40,6 +41,13 @@ class MatrixInfo(BaseModel):
 
 class MatrixList(BaseModel):
     matrices: list[MatrixInfo]
+
+
+class MatrixPage(BaseModel):
+    matrices: list[MatrixInfo]
+    total: int
+    limit: int
+    next_page_token: Optional[str] = None
 
 
 def public(meta: dict) -> dict:
@@ -85,6 +93,15 @@ async def upload_matrix(request: Request, who: str = Depends(principal), st: Sto
         for leftover in part.parent.glob(part.name + ".*"):
             uploads.remove(leftover)
     return {"matrices": [public(m) for m in created]}
+
+
+@router.get("", response_model=MatrixPage, responses=ERRORS, summary="The caller's matrices, newest first")
+def list_matrices(who: str = Depends(principal), st: Store = Depends(store), limit: int = Query(50, ge=1, le=1000),
+                  page_token: Optional[str] = Query(None, max_length=200,
+                                                    description="the next_page_token of the page before")):
+    metas, total = st.list_matrices(who, limit + 1, page_cursor(page_token))
+    return {"matrices": [public(m) for m in metas[:limit]], "total": total, "limit": limit,
+            "next_page_token": next_cursor(metas, limit, len(metas) > limit)}
 
 
 @router.get("/{matrix_id}", response_model=MatrixInfo, responses=ERRORS)

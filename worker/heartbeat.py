@@ -12,6 +12,7 @@ standard input closes. The worker closes it when the job ends, and the kernel cl
 so a lost worker's job still goes stale one beat later. A worker that hangs (rather than dies) keeps its job
 alive until the task's hard time limit kills it.
 
+It beats through the plain database driver (:mod:`jobs.beat`), so that it starts in a fraction of a second.
 Run by :class:`worker.tasks.Heartbeat` in an isolated interpreter (``python -I``: no current directory or
 PYTHONPATH on sys.path, so nothing in the worker's folder can shadow a module), which reports "ready" on its
 standard output before the first beat; a store write that fails (a full disk, the database away) is logged
@@ -22,19 +23,20 @@ from __future__ import annotations
 import os
 import select
 import sys
-from typing import IO
+from typing import IO, Callable, Optional
 
-from jobs.store import Store
+from jobs.beat import Beater
 
 READY = "ready"
 
 
-def beat_once(store: Store, job_id: str) -> str | None:
-    """Renew the job's ``heartbeat_at`` if it is running; return its status (None for an unknown id)."""
+def beat_once(store, job_id: str) -> Optional[str]:
+    """Renew the job's ``heartbeat_at`` if it is running (a :class:`jobs.store.Store`, the thread fallback);
+    return its status (None for an unknown id)."""
     return store.beat(job_id)
 
 
-def beat_until_closed(store: Store, job_id: str, seconds: float, stdin: IO) -> int:
+def beat_until_closed(beat: Callable[[str], Optional[str]], job_id: str, seconds: float, stdin: IO) -> int:
     """Renew the running job's heartbeat every ``seconds`` until ``stdin`` is closed (or readable) or the job
     is no longer running; return the number of beats."""
     beats = 0
@@ -43,7 +45,7 @@ def beat_until_closed(store: Store, job_id: str, seconds: float, stdin: IO) -> i
         if ready:
             return beats
         try:
-            status = beat_once(store, job_id)
+            status = beat(job_id)
         except Exception as exc:  # noqa: BLE001 - a full disk, the database away: the next beat tries again
             print(f"heartbeat of {job_id}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             continue
@@ -53,10 +55,13 @@ def beat_until_closed(store: Store, job_id: str, seconds: float, stdin: IO) -> i
 
 
 def main(argv: list[str]) -> int:
-    data_dir, job_id, seconds = argv
-    store = Store(data_dir, os.environ.get("FREEFREE_DATABASE_URL") or None, migrate=False)
+    data_dir, job_id, seconds = argv            # the store's URL comes in FREEFREE_DATABASE_URL
+    beater = Beater(os.environ["FREEFREE_DATABASE_URL"])
     print(READY, flush=True)
-    beat_until_closed(store, job_id, float(seconds), sys.stdin)
+    try:
+        beat_until_closed(beater.beat, job_id, float(seconds), sys.stdin)
+    finally:
+        beater.close()
     return 0
 
 

@@ -81,7 +81,7 @@ class Heartbeat:
             self._proc = subprocess.Popen(
                 [sys.executable, "-I", "-c", LAUNCH, package_root, str(store.root), job_id, repr(float(seconds))],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True, text=True,
-                env={**os.environ, "FREEFREE_DATABASE_URL": store.database_url})
+                env={**os.environ, "FREEFREE_DATABASE_URL": store.db.url})
             ready, _, _ = select.select([self._proc.stdout], [], [], self.START_TIMEOUT)
             line = self._proc.stdout.readline().strip() if ready else ""
             if line != READY:

@@ -8,8 +8,6 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 from jobs import outbox
 from jobs.store import Store, ago, new_id, now, runner_dead
 from worker.tasks import execute, this_host
