@@ -25,6 +25,8 @@ import numpy as np
 
 from .errors import InputError
 
+MAX_GRID_ID = 2 ** 31 - 1            # grid ids are positive 32-bit integers (Nastran: 1 to 99,999,999)
+
 COMPONENT_NAMES = {
     0: "scalar point",
     1: "translation x",
@@ -170,9 +172,14 @@ class DofTable:
             except ValueError:
                 raise InputError(f"{source} line {lineno}: cannot read {row} as "
                                  "integer grid, integer component and three numbers") from None
+            if not 1 <= grid[-1] <= MAX_GRID_ID:
+                raise InputError(f"{source} line {lineno}: grid id {grid[-1]} is not a grid id; expected 1 to "
+                                 f"{MAX_GRID_ID}")
         if not grid:
             raise InputError(f"{source}: no DOF rows after the header")
         try:
             return cls(grid, comp, xyz)
         except InputError as exc:
             raise InputError(f"{source}: {exc}") from None
+        except OverflowError:
+            raise InputError(f"{source}: a component is beyond 64-bit integers; expected 0..6") from None

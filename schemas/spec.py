@@ -18,15 +18,21 @@ Two job types (``type``):
 """
 from __future__ import annotations
 
-from typing import Literal, Optional, Union
+from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-DofRef = tuple[int, int]
+from freefree.dofsets import MAX_GRID_ID
+
+GridId = Annotated[int, Field(ge=1, le=MAX_GRID_ID)]
+DofRef = tuple[GridId, Annotated[int, Field(ge=0, le=6)]]
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """Every spec model: unknown fields are refused, and so are non-finite numbers (NaN, Infinity, and
+    1e400, which JSON parsing turns into Infinity) in any float field, at the field that holds them."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class MatrixRef(Strict):
@@ -190,7 +196,7 @@ class SubstructureSpec(Strict):
 class OnGridSpec(Strict):
     """Coupling (1): a rigid tank riding on one structural grid (its 6 DOF are the w set)."""
 
-    grid: int = Field(..., ge=1)
+    grid: GridId
     position: tuple[float, float, float] = Field(..., description="where the grid is (basic)")
 
 
@@ -224,7 +230,7 @@ class LiquidSpec(Strict):
                                                            "(on_beam places it by z_bottom and axis_xy)")
     mesh: Optional[int] = Field(None, ge=2, le=40, description="elements across (default: 1 % on the first "
                                 "sloshing modes)")
-    first_grid: int = Field(1001, ge=1, description="first free-surface grid id")
+    first_grid: GridId = Field(1001, description="first free-surface grid id")
     on_grid: Optional[OnGridSpec] = None
     on_beam: Optional[OnBeamSpec] = None
     on_wall_mesh: Optional[OnWallMeshSpec] = None

@@ -69,6 +69,7 @@ async def upload_matrix(request: Request, who: str = Depends(principal), st: Sto
         up = await uploads.receive(request, part, settings.max_upload_bytes)
         fmt = choose_format(up.fields.get("format") or None, up.filename)
         entries = await mx.analyse(part, fmt, up.filename, max_entries=settings.max_entries,
+                                   max_bytes=settings.max_matrix_bytes,
                                    timeout=settings.inspect_timeout_seconds, mode=settings.inspect_mode,
                                    limiter=getattr(request.app.state, "inspect_limiter", None))
         if settings.max_stored_bytes and st.stored_bytes(who) + up.size > settings.max_stored_bytes:

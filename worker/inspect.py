@@ -5,7 +5,7 @@ runs this module as a subprocess, with a timeout, and reads one JSON document fr
 
     {"matrices": [{"name", "format", "stored_format", "kind", "shape", "nnz", "dtype", "symmetric",
                    "sparse", "op4_name"?, "n_dof"?, "source"}]}          exit status 0
-    {"error": {"code": "invalid_input", "message": "..."}}               exit status 2 (also on stderr)
+    {"error": {"code": "invalid_input" | "too_large", "message": "..."}} exit status 2 (also on stderr)
 
 ``source`` is the file to store: the upload itself, or for OP4 files one ``<out-prefix>.<i>.npy`` (dense)
 or ``.npz`` (scipy.sparse CSR, ``save_npz``) per matrix, written without pickle. The readers are
@@ -114,7 +114,8 @@ def safe_name(name: Optional[str], default: str = "matrix") -> str:
     return stem or default
 
 
-def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix: Path) -> list[dict]:
+def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix: Path,
+                 max_bytes: Optional[int] = None) -> list[dict]:
     import numpy as np
     import scipy.sparse as sp
 
@@ -126,7 +127,7 @@ def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix:
         return [{"name": base, "format": "csv", "stored_format": "csv", "kind": "dof_table", "shape": [n, 5],
                  "n_dof": n, "nnz": None, "dtype": None, "symmetric": None, "sparse": False,
                  "source": str(path)}]
-    mats = read_matrices(path, fmt, label=label, max_entries=max_entries)
+    mats = read_matrices(path, fmt, label=label, max_entries=max_entries, max_bytes=max_bytes)
     if not mats:
         raise InputError(f"{label}: the file holds no matrix")
     if fmt != "op4":
@@ -149,11 +150,18 @@ def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix:
     return out
 
 
-def inspect_doc(path: Path, fmt: str, label: str, max_entries: int, out_prefix: Path) -> tuple[dict, int]:
+def _public(message: str, path: Path, label: str) -> str:
+    """A message for the uploader: the upload's server path (and its folder) replaced by its name."""
+    return message.replace(str(path), label).replace(str(path.parent) + os.sep, "")
+
+
+def inspect_doc(path: Path, fmt: str, label: str, max_entries: int, out_prefix: Path,
+                max_bytes: Optional[int] = None) -> tuple[dict, int]:
     """The inspector's answer (JSON document) and exit status."""
+    from freefree.formats.limits import MatrixTooLarge
     try:
         try:
-            entries = inspect_file(path, fmt, label, max_entries, out_prefix)
+            entries = inspect_file(path, fmt, label, max_entries, out_prefix, max_bytes)
         except (InputError, MemoryError):
             raise
         except Exception as exc:  # noqa: BLE001 - a reader tripping over a malformed file is bad input
@@ -162,7 +170,8 @@ def inspect_doc(path: Path, fmt: str, label: str, max_entries: int, out_prefix: 
             raise InputError(f"{label}: cannot read the file as {fmt} ({type(exc).__name__}: {exc})") from None
     except InputError as exc:
         print(f"worker.inspect: {exc}", file=sys.stderr, flush=True)
-        return {"error": {"code": "invalid_input", "message": str(exc)}}, EXIT_INPUT
+        code = "too_large" if isinstance(exc, MatrixTooLarge) else "invalid_input"
+        return {"error": {"code": code, "message": _public(str(exc), path, label)}}, EXIT_INPUT
     except MemoryError:
         return {"error": {"code": "too_large", "message": f"{label}: out of memory while reading the file"}}, \
             EXIT_INPUT
@@ -175,10 +184,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     p.add_argument("format", choices=FORMATS)
     p.add_argument("--label", help="the name the messages use (the uploaded file name)")
     p.add_argument("--max-entries", type=int, default=2_000_000_000)
+    p.add_argument("--max-bytes", type=int, help="memory budget (default: FREEFREE_MAX_MATRIX_BYTES or a "
+                   "quarter of physical memory)")
     p.add_argument("--out-prefix", help="OP4: write the matrices as <prefix>.<i>.npy|npz (default: PATH)")
     a = p.parse_args(argv)
     doc, rc = inspect_doc(Path(a.path), a.format, a.label or Path(a.path).name, a.max_entries,
-                          Path(a.out_prefix or a.path))
+                          Path(a.out_prefix or a.path), a.max_bytes)
     print(json.dumps(doc), flush=True)
     return rc
 
@@ -199,6 +210,8 @@ def _interpret(doc: dict, rc: Optional[int], label: str, fmt: str, tail: str = "
         e = doc["error"]
         if e.get("code") == "invalid_input":
             raise InputError(e.get("message") or f"{label}: cannot read the file as {fmt}")
+        if e.get("code") == "too_large":
+            raise InspectFailed(413, "too_large", e.get("message") or f"{label}: the matrix is too large")
         raise InspectFailed(422, e.get("code") or "invalid_input", e.get("message") or "cannot read the file")
     if rc is not None and rc < 0:              # killed: the kernel's OOM killer, most likely
         raise InspectFailed(422, "inspect_failed", f"{label}: the file could not be read (its reader was "
@@ -229,8 +242,9 @@ def _context():
     return _ctx
 
 
-def _child(path: str, fmt: str, label: str, max_entries: int, out_prefix: str, answer: str) -> None:
-    doc, rc = inspect_doc(Path(path), fmt, label, max_entries, Path(out_prefix))
+def _child(path: str, fmt: str, label: str, max_entries: int, max_bytes: Optional[int], out_prefix: str,
+           answer: str) -> None:
+    doc, rc = inspect_doc(Path(path), fmt, label, max_entries, Path(out_prefix), max_bytes)
     tmp = answer + ".tmp"
     with open(tmp, "w") as f:
         json.dump(doc, f)
@@ -250,11 +264,11 @@ async def _wait_fd(fd: int) -> None:
         loop.remove_reader(fd)
 
 
-async def _run_forked(path: Path, fmt: str, label: str, max_entries: int, timeout: float,
-                      out_prefix: Path) -> list[dict]:
+async def _run_forked(path: Path, fmt: str, label: str, max_entries: int, max_bytes: Optional[int],
+                      timeout: float, out_prefix: Path) -> list[dict]:
     answer = str(out_prefix) + ".inspect.json"
     proc = _context().Process(target=_child, name="freefree-inspect", daemon=True,
-                              args=(str(path), fmt, label, max_entries, str(out_prefix), answer))
+                              args=(str(path), fmt, label, max_entries, max_bytes, str(out_prefix), answer))
     await asyncio.to_thread(proc.start)          # the first start launches the forkserver
     try:
         try:
@@ -281,12 +295,14 @@ async def _run_forked(path: Path, fmt: str, label: str, max_entries: int, timeou
             proc.close()
 
 
-async def _run_exec(path: Path, fmt: str, label: str, max_entries: int, timeout: float,
-                    out_prefix: Path) -> list[dict]:
+async def _run_exec(path: Path, fmt: str, label: str, max_entries: int, max_bytes: Optional[int],
+                    timeout: float, out_prefix: Path) -> list[dict]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(_REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     cmd = [sys.executable, "-m", "worker.inspect", str(path), fmt, "--label", label,
            "--max-entries", str(max_entries), "--out-prefix", str(out_prefix)]
+    if max_bytes is not None:
+        cmd += ["--max-bytes", str(max_bytes)]
     proc = await asyncio.create_subprocess_exec(*cmd, stdin=asyncio.subprocess.DEVNULL,
                                                 stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
                                                 env=env, cwd=str(_REPO), start_new_session=True)
@@ -311,12 +327,14 @@ async def _run_exec(path: Path, fmt: str, label: str, max_entries: int, timeout:
 
 
 async def run_inspect(path: Path, fmt: str, label: str, *, max_entries: int, timeout: float,
-                      out_prefix: Optional[Path] = None, mode: str = "fork") -> list[dict]:
+                      out_prefix: Optional[Path] = None, mode: str = "fork",
+                      max_bytes: Optional[int] = None) -> list[dict]:
     """Inspect ``path`` in a short-lived child process (``mode`` "fork": forked from a preloaded
     forkserver; "exec": ``python -m worker.inspect``); return its entries. Bad input raises InputError;
-    a timeout or a crash raises :class:`InspectFailed`; the child is killed on timeout or cancellation."""
+    a file over the memory budget ``max_bytes``, a timeout or a crash raise :class:`InspectFailed` (413,
+    422, 500); the child is killed on timeout or cancellation."""
     run = _run_forked if mode == "fork" else _run_exec
-    return await run(path, fmt, label, max_entries, timeout, out_prefix or path)
+    return await run(path, fmt, label, max_entries, max_bytes, timeout, out_prefix or path)
 
 
 if __name__ == "__main__":

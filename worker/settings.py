@@ -13,6 +13,8 @@ from typing import Literal, Optional
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from freefree.formats.limits import MEMORY_FRACTION, physical_memory_bytes
+
 
 def hash_key(key: str) -> str:
     return hashlib.sha256(key.encode("utf-8")).hexdigest()
@@ -31,6 +33,12 @@ class Settings(BaseSettings):
     queue: str = Field("freefree", description="Celery queue name")
     max_upload_bytes: int = Field(4 * 1024 ** 3, gt=0)
     max_entries: int = Field(2_000_000_000, gt=0, description="stored entries accepted in one matrix")
+    max_matrix_bytes: int = Field(default_factory=lambda: physical_memory_bytes() // MEMORY_FRACTION, gt=0,
+                                  description="memory an upload's reader may use, checked against what the file "
+                                  "declares before it allocates (413 over it); default a quarter of "
+                                  "physical memory")
+    max_spec_bytes: int = Field(4 * 1024 ** 2, gt=0, description="JSON request bodies (job specs) larger than "
+                                "this are refused with 413 while they are read")
     max_frequencies: int = Field(10_000, gt=0, description="frequency points of one FRF (the grid after "
                                  "clustering too)")
     max_concurrent_jobs: int = Field(0, ge=0, description="queued+running jobs per principal (0: no limit)")

@@ -49,6 +49,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from freefree.errors import InputError
+from freefree.formats.limits import (FLOAT_BYTES, SPARSE_ENTRY_BYTES, MatrixTooLarge, check_bytes,
+                                     default_max_matrix_bytes, dense_bytes, sparse_bytes)
 
 __all__ = ["Op4Matrix", "read_op4", "op4_format"]
 
@@ -73,26 +75,33 @@ class Op4Matrix:
 
 def op4_format(path) -> str:
     """Return ``"binary-le"``, ``"binary-be"`` or ``"ascii"``; :class:`InputError` if not an OP4 file."""
-    label = _label(path)
+    return _sniff_file(path, _label(path))
+
+
+def _sniff_file(path, label: str) -> str:
     with _open(path, label) as f:
         head = f.read(_SNIFF_BYTES)
     return _sniff(head, label)
 
 
-def read_op4(path, *, max_entries: int | None = None) -> list[Op4Matrix]:
+def read_op4(path, *, max_entries: int | None = None, max_bytes: int | None = None,
+             label: str | None = None) -> list[Op4Matrix]:
     """Read every matrix of the OP4 file at *path*, in file order.
 
     *max_entries* bounds memory: a dense matrix counts ``rows * cols`` entries (checked from its
     header, before anything is allocated), a sparse one its stored values plus one per column (the
     CSC column pointers). The bound applies to all matrices of the file together, so a small file
-    cannot declare many large matrices either. ``None`` means no bound.
+    cannot declare many large matrices either. ``None`` means no bound. *max_bytes* is the memory
+    budget in bytes, charged the same way (:mod:`freefree.formats.limits`; ``None``: the default
+    budget, ``FREEFREE_MAX_MATRIX_BYTES``). Over either: :class:`~freefree.formats.limits.MatrixTooLarge`.
+    *label* names the file in messages (default: its path).
     """
     if max_entries is not None and (isinstance(max_entries, bool) or not isinstance(max_entries, int)
                                     or max_entries < 0):
         raise ValueError(f"max_entries must be a non-negative int or None, got {max_entries!r}")
-    label = _label(path)
-    fmt = op4_format(path)
-    budget = _Budget(label, max_entries)
+    label = label or _label(path)
+    fmt = _sniff_file(path, label)
+    budget = _Budget(label, max_entries, default_max_matrix_bytes() if max_bytes is None else max_bytes)
     with _open(path, label) as f:
         if fmt == "ascii":
             reader = _AsciiReader(f, label, budget)
@@ -158,30 +167,39 @@ def _check_header(label: str, hdr: _Header) -> None:
 
 
 class _Budget:
-    """The max_entries bound, shared by all matrices of one file."""
+    """The max_entries and max_bytes bounds, shared by all matrices of one file."""
 
-    def __init__(self, label: str, limit: int | None):
+    def __init__(self, label: str, limit: int | None, limit_bytes: int):
         self.label = label
-        self.limit = limit
+        self.limit, self.limit_bytes = limit, limit_bytes
         self.used = 0
+        self.used_bytes = 0
 
     def _left(self) -> str:
         return f" ({self.used:,} already used by earlier matrices)" if self.used else ""
 
+    def _charge_bytes(self, what: str, n: int) -> None:
+        earlier = f" (with {self.used_bytes:,} bytes of earlier matrices)" if self.used_bytes else ""
+        check_bytes(self.label, what + earlier, self.used_bytes + n, self.limit_bytes)
+        self.used_bytes += n
+
     def charge_dense(self, hdr: _Header) -> None:
         n = hdr.rows * hdr.cols
         if self.limit is not None and self.used + n > self.limit:
-            raise InputError(
+            raise MatrixTooLarge(
                 f"{self.label}: matrix {hdr.name!r} declares {hdr.rows} x {hdr.cols} dense "
-                f"= {n:,} entries, more than max_entries={self.limit:,}{self._left()}")
+                f"= {n:,} entries, more than max_entries={self.limit:,}{self._left()}", self.used + n, self.limit)
+        self._charge_bytes(f"matrix {hdr.name!r} ({hdr.rows} x {hdr.cols} dense)",
+                           dense_bytes(n, 2 * FLOAT_BYTES if hdr.is_complex else FLOAT_BYTES))
         self.used += n
 
-    def charge_sparse(self, hdr: _Header, n: int) -> None:
+    def charge_sparse(self, hdr: _Header, n: int, nbytes: int) -> None:
         if self.limit is not None and self.used + n > self.limit:
-            raise InputError(
+            raise MatrixTooLarge(
                 f"{self.label}: sparse matrix {hdr.name!r} ({hdr.rows} x {hdr.cols}) needs more "
                 f"than max_entries={self.limit:,} entries (stored values plus one per column)"
-                f"{self._left()}")
+                f"{self._left()}", self.used + n, self.limit)
+        self._charge_bytes(f"sparse matrix {hdr.name!r} ({hdr.rows} x {hdr.cols})", nbytes)
         self.used += n
 
 
@@ -211,13 +229,13 @@ class _SparseSink:
 
     def __init__(self, label: str, hdr: _Header, budget: _Budget, storage: str):
         self.label, self.hdr, self.budget, self.storage = label, hdr, budget, storage
-        budget.charge_sparse(hdr, hdr.cols + 1)
+        budget.charge_sparse(hdr, hdr.cols + 1, sparse_bytes(0, hdr.rows, hdr.cols))
         self.first_rows: list[int] = []
         self.cols: list[int] = []
         self.values: list[np.ndarray] = []
 
     def put(self, row0: int, col0: int, values: np.ndarray) -> None:
-        self.budget.charge_sparse(self.hdr, values.size)
+        self.budget.charge_sparse(self.hdr, values.size, values.size * SPARSE_ENTRY_BYTES)
         self.first_rows.append(row0)
         self.cols.append(col0)
         self.values.append(values)
