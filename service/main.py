@@ -10,7 +10,9 @@ from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
+from schemas.errors import ErrorBody
 from service import errors, routes_jobs, routes_matrices
+from service.body_limit import BodyLimit
 from worker.settings import Settings, get_settings
 from worker.celery_app import make_celery
 from worker.store import Store
@@ -63,6 +65,35 @@ async def lifespan(app: FastAPI):
             await task
 
 
+_ERROR = {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}}
+_BODY_ANSWERS = {
+    "400": "the body cannot be parsed (malformed JSON or multipart framing)",
+    "413": "the body is over its limit (FREEFREE_MAX_SPEC_BYTES for JSON, FREEFREE_MAX_UPLOAD_BYTES for "
+           "uploads) or declares a matrix over FREEFREE_MAX_MATRIX_BYTES",
+    "422": "the body is well formed but not valid: a field out of range, the spec's cross-field rules (e.g. "
+           "exactly one of model or substructures), or a reference to an upload that does not exist",
+}
+_MULTIPART_ANSWERS = {"415": "the body is not multipart/form-data"}
+
+
+def _openapi(app: FastAPI) -> dict:
+    """The generated document, with the answers the body handling gives (every operation that takes a body:
+    400, 413, 422; multipart ones also 415) declared beside the routes' own."""
+    if app.openapi_schema is None:
+        from fastapi.openapi.utils import get_openapi
+        doc = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+        for ops in doc.get("paths", {}).values():
+            for op in ops.values():
+                content = op.get("requestBody", {}).get("content", {})
+                if not content:
+                    continue
+                answers = dict(_BODY_ANSWERS, **(_MULTIPART_ANSWERS if "multipart/form-data" in content else {}))
+                for status, why in answers.items():
+                    op["responses"].setdefault(status, {"description": why, **_ERROR})
+        app.openapi_schema = doc
+    return app.openapi_schema
+
+
 def create_app(settings: Optional[Settings] = None) -> FastAPI:
     settings = settings or get_settings()
     app = FastAPI(title="freefree", version="0.1.0", lifespan=lifespan,
@@ -76,13 +107,18 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     errors.install(app)
     app.include_router(routes_matrices.router)
     app.include_router(routes_jobs.router)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_spec_bytes,
+                       exempt=frozenset({("POST", routes_matrices.router.prefix)}))   # streamed, own limit
+    app.openapi = lambda: _openapi(app)
 
     @app.get("/healthz", tags=["health"], summary="the process is up")
     def healthz():
         return {"status": "ok"}
 
-    @app.get("/readyz", tags=["health"], summary="the broker and the store are reachable")
+    @app.get("/readyz", tags=["health"], summary="the broker and the store are reachable",
+             responses={503: {"model": ErrorBody, "description": "a dependency is down (which one: checks)"}})
     async def readyz(request: Request):
+        # which dependency is down, never where it lives: the readiness probe needs no key; details go to the log
         checks, ok = {}, True
         for name, fn in (("store", request.app.state.store.check), ("broker", lambda: _broker_ok(request.app))):
             try:
@@ -90,11 +126,13 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
                 checks[name] = "ok"
             except Exception as exc:  # noqa: BLE001
                 ok = False
-                checks[name] = f"{type(exc).__name__}: {exc}"
+                checks[name] = "unavailable"
+                log.warning("readiness: the %s is unavailable (%s: %s)", name, type(exc).__name__, exc)
         body = {"status": "ready" if ok else "not ready", "checks": checks,
                 "broker": "embedded filesystem" if settings.embedded else "external"}
         if not ok:
-            body.update(code="not_ready", message="; ".join(f"{k}: {v}" for k, v in checks.items() if v != "ok"))
+            body.update(code="not_ready", message="; ".join(f"{k} unavailable" for k, v in checks.items()
+                                                            if v != "ok") + " (see the server log)")
         return JSONResponse(body, status_code=200 if ok else 503)
 
     return app

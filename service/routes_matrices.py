@@ -46,8 +46,9 @@ def public(meta: dict) -> dict:
     return {k: meta.get(k) for k in PUBLIC if k in meta}
 
 
-ERRORS = {401: {"model": ErrorBody}, 404: {"model": ErrorBody}, 413: {"model": ErrorBody},
-          422: {"model": ErrorBody}}
+ERRORS = {401: {"model": ErrorBody}, 404: {"model": ErrorBody}}
+UPLOAD_ERRORS = {401: {"model": ErrorBody}, 403: {"model": ErrorBody, "description": "stored-bytes quota"},
+                 413: {"model": ErrorBody}, 415: {"model": ErrorBody}, 422: {"model": ErrorBody}}
 
 UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
     "type": "object", "required": ["file"],
@@ -56,7 +57,7 @@ UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-dat
                               "description": "default: from the file name"}}}}}}}
 
 
-@router.post("", status_code=201, response_model=MatrixList, responses=ERRORS, openapi_extra=UPLOAD_BODY,
+@router.post("", status_code=201, response_model=MatrixList, responses=UPLOAD_ERRORS, openapi_extra=UPLOAD_BODY,
              summary="Upload a matrix file (Matrix Market, .npy, .npz, OP4) or a CSV DOF table")
 async def upload_matrix(request: Request, who: str = Depends(principal), st: Store = Depends(store)):
     settings = request.app.state.settings
