@@ -54,8 +54,9 @@ def public(meta: dict) -> dict:
     return {k: meta.get(k) for k in PUBLIC if k in meta}
 
 
-ERRORS = {401: {"model": ErrorBody}, 404: {"model": ErrorBody}, 413: {"model": ErrorBody},
-          422: {"model": ErrorBody}}
+ERRORS = {401: {"model": ErrorBody}, 404: {"model": ErrorBody}}
+UPLOAD_ERRORS = {401: {"model": ErrorBody}, 403: {"model": ErrorBody, "description": "stored-bytes quota"},
+                 413: {"model": ErrorBody}, 415: {"model": ErrorBody}, 422: {"model": ErrorBody}}
 
 UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
     "type": "object", "required": ["file"],
@@ -64,7 +65,7 @@ UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-dat
                               "description": "default: from the file name"}}}}}}}
 
 
-@router.post("", status_code=201, response_model=MatrixList, responses=ERRORS, openapi_extra=UPLOAD_BODY,
+@router.post("", status_code=201, response_model=MatrixList, responses=UPLOAD_ERRORS, openapi_extra=UPLOAD_BODY,
              summary="Upload a matrix file (Matrix Market, .npy, .npz, OP4) or a CSV DOF table")
 async def upload_matrix(request: Request, who: str = Depends(principal), st: Store = Depends(store)):
     settings = request.app.state.settings
@@ -77,6 +78,7 @@ async def upload_matrix(request: Request, who: str = Depends(principal), st: Sto
         up = await uploads.receive(request, part, settings.max_upload_bytes)
         fmt = choose_format(up.fields.get("format") or None, up.filename)
         entries = await mx.analyse(part, fmt, up.filename, max_entries=settings.max_entries,
+                                   max_bytes=settings.max_matrix_bytes,
                                    timeout=settings.inspect_timeout_seconds, mode=settings.inspect_mode,
                                    limiter=getattr(request.app.state, "inspect_limiter", None))
         if settings.max_stored_bytes and st.stored_bytes(who) + up.size > settings.max_stored_bytes:
