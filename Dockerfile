@@ -9,8 +9,8 @@ COPY jobs ./jobs
 COPY worker ./worker
 COPY service ./service
 COPY cli ./cli
-# '.[fast]' adds PARDISO (MKL, about 700 MB); drop it for a smaller image on the SuperLU fallback
-RUN pip install '.[fast]'
+# PARDISO (MKL, about 700 MB) comes with the default dependencies on x86-64
+RUN pip install .
 RUN useradd --create-home freefree && mkdir -p /data && chown freefree /data
 USER freefree
 EXPOSE 8000

@@ -10,7 +10,9 @@ its peak memory (ru_maxrss) is its own.
 Rows:
 - freefree (auto): prepare + control + 30 modes through freefree.analysis, the job code path
   (PARDISO when pypardiso is installed, bordered Schur shift-invert, BLAS on one thread);
-- freefree (superlu): the same with the pure-scipy fallback factorization;
+- freefree (arpack): the same ERD, control, bordered operator and factorization, with ARPACK (eigsh) doing
+  one pass over the factor per vector (the baseline of the block solver);
+- freefree (superlu): the same with the fallback factorization (SuperLU);
 - scipy eigsh default: eigsh(K + KG, M, sigma) of the untransformed model, scipy's own SuperLU shift-invert
   (the baseline; only where it finishes in minutes);
 - eigsh + PARDISO: the untransformed model with a PARDISO factorization behind OPinv (best available
@@ -47,19 +49,22 @@ def erd_inputs(solid):
     return model, ErdSettings((lx / 2, ly / 2, 0.0), (1, 2, 3, 4, 5, 6), solid.cset)
 
 
-def run_freefree(n_dof: int, modes: int, backend: str) -> dict:
+def run_freefree(n_dof: int, modes: int, backend: str, algorithm: str = "block") -> dict:
+    import psutil
     from freefree.analysis import CaseSpec, EigenSettings, analyse_case, prepare
     solid = build(n_dof)
     model, erd = erd_inputs(solid)
     t0 = time.perf_counter()
     em = prepare(model, erd)
+    rss_before = psutil.Process().memory_info().rss / 2**20
     r = analyse_case(em, CaseSpec("dead-controlled", ["dead"], True),
-                     EigenSettings(n_modes=modes, method="lanczos", backend=backend))
+                     EigenSettings(n_modes=modes, method="lanczos", backend=backend, algorithm=algorithm))
     seconds = time.perf_counter() - t0
     f = [m["frequency_hz"] for m in r["modes"]]
     return {"seconds": seconds, "n": solid.K.shape[0], "f": f, "backend": r["solver"]["backend"],
             "factor_mb": r["solver"]["factor_nnz"] * 8 / 1e6, "max_rigid_hz": r["max_rigid_frequency_hz"],
-            "solves": r["solver"]["operator_solves"]}
+            "solves": r["solver"]["operator_solves"], "passes": r["solver"]["block_passes"],
+            "solve_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - rss_before}
 
 
 def run_plain(n_dof: int, modes: int, factor: str) -> dict:
@@ -110,6 +115,8 @@ def run_dense_crossover(n_dof: int, modes: int, method: str) -> dict:
 def one(kind: str, n_dof: int, modes: int) -> dict:
     if kind == "freefree-auto":
         out = run_freefree(n_dof, modes, "auto")
+    elif kind == "freefree-arpack":
+        out = run_freefree(n_dof, modes, "auto", "arpack")
     elif kind == "freefree-superlu":
         out = run_freefree(n_dof, modes, "superlu")
     elif kind == "eigsh-default":
@@ -151,28 +158,31 @@ def main() -> None:
         return
     print(f"# ERD + control + {a.modes} modes, 3D hex block with dead-load K^g; "
           f"{os.cpu_count()} CPUs; seconds, peak RSS MB of the row's process")
-    print("| DOF | method | seconds | x faster than scipy default | peak RSS MB | factor MB | "
-          "mode 7 Hz | max rigid Hz |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| DOF | method | seconds | x faster than scipy default | x faster than freefree (arpack) | "
+          "passes over the factor | peak RSS MB | solve's memory MB | factor MB | mode 7 Hz | max rigid Hz |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n in a.sizes:
-        kinds = ["freefree-auto", "eigsh-pardiso"]
+        kinds = ["freefree-auto", "freefree-arpack", "eigsh-pardiso"]
         if n <= a.superlu_max:
             kinds.append("freefree-superlu")
         if n <= a.default_max:
             kinds.append("eigsh-default")
         rows = {k: spawn(k, n, a.modes, a.timeout) for k in kinds}
         base = rows.get("eigsh-default")
+        single = rows.get("freefree-arpack")
         for k, r in rows.items():
             if r is None or "seconds" not in r:
-                print(f"| {n} | {k} | {r} | | | | | |")
+                print(f"| {n} | {k} | {r} | | | | | | | | |")
                 continue
             speed = f"{base['seconds'] / r['seconds']:.1f}" if base and "seconds" in base else ""
+            vs_single = f"{single['seconds'] / r['seconds']:.2f}" if single and "seconds" in single else ""
             f_el = r["f"][6]    # the first elastic mode both with and without control (6 rigid/pendulum)
             fmb = "" if r.get("factor_mb") is None else f"{r['factor_mb']:.0f}"
             rig = f"{r['max_rigid_hz']:.1e}" if r.get("max_rigid_hz") is not None else ""
             label = k + (f" ({r['backend']})" if "backend" in r else "")
-            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {r['peak_rss_mb']:.0f} | {fmb} | "
-                  f"{f_el:.4f} | {rig} |", flush=True)
+            solve_mb = f"{r['solve_mb']:.0f}" if "solve_mb" in r else ""
+            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {vs_single} | {r.get('passes', '')} | "
+                  f"{r['peak_rss_mb']:.0f} | {solve_mb} | {fmb} | {f_el:.4f} | {rig} |", flush=True)
     if a.crossover:
         print()
         print("# dense LAPACK vs Lanczos on the ERD system (control + modes, seconds)")

@@ -1,13 +1,17 @@
-"""Benchmark: the dense general eigen solve of a nonsymmetric (follower-prestress) case, with and without
-the left modes.
+"""Benchmark: nonsymmetric (follower-prestress) eigen solves, shift-invert on one LU against the baselines.
 
-Model: the planar free-free beam of METHOD.md section 8 under a follower compression (K^g + K^cor,
-nonsymmetric), n elements, ERD point at s = 0, c-set at both ends, control on, 10 modes, through
-freefree.analysis (the job code path). The baseline (with left modes, which a modal FRF of the case needs)
-is measured in the same run as the right-modes-only solve (what a job without a modal FRF now does); the
-two give the same eigenvalues.
+1. The planar free-free beam of METHOD.md section 8 under a follower compression (K^g + K^cor), ERD point at
+   s = 0, c-set at both ends, control on, 10 modes with their left modes (what a modal FRF needs), through
+   freefree.analysis (the job code path): LAPACK ggev on the dense system (every pair: the solver before
+   the shift-invert path existed, the baseline) against block Krylov-Schur shift-invert on the sparse LU.
+2. A free-free hex block compressed by follower pressures on its end faces (K + K^g + K^cor, nonsymmetric,
+   benchmarks/models.py + freefree.builders.pressure), ``--modes`` modes: scipy's ``eigs(K, M, sigma)`` on the
+   untransformed model (the baseline) against freefree's job path, and the same model's symmetric case
+   (K + K^g, dead load) through freefree, to show what the follower correction costs.
 
-    python benchmarks/nonsymmetric_eigen.py [--elements 300 500] [--repeat 2]
+Each pair is measured in the same run, one after the other.
+
+    python benchmarks/nonsymmetric_eigen.py [--elements 1000] [--dofs 20000] [--modes 30]
 """
 from __future__ import annotations
 
@@ -30,32 +34,97 @@ def follower_case(n_elements: int):
     return prepare(model, ErdSettings((0, 0, 0), (2, 6), [(1, 2), (n_elements + 1, 2)]))
 
 
-def timed(em, left: bool, repeat: int) -> tuple[float, np.ndarray]:
-    from freefree.analysis import CaseSpec, EigenSettings, analyse_case
-    best, lam = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        r = analyse_case(em, CaseSpec("follower", ["follower", "follower_correction"], True),
-                         EigenSettings(n_modes=10, method="dense", left_vectors=left))
-        best = min(best, time.perf_counter() - t0)
-        lam = r["_solution"].eigenvalues
-    return best, lam
+def follower_block(n_dof: int, pressure: float = 2.0e7):
+    from benchmarks.models import end_faces, hex_block_for_dofs
+    from freefree.analysis import ErdSettings, Model, prepare
+    from freefree.builders.pressure import pressure_load_stiffness
+    from freefree.dofsets import DofTable
+    s = hex_block_for_dofs(n_dof, pressure=pressure)
+    Kc = pressure_load_stiffness(s.xyz[::3], end_faces(s), pressure)
+    lx, ly = s.xyz[:, 0].max(), s.xyz[:, 1].max()
+    model = Model(DofTable(s.grid, s.component, s.xyz), s.M, s.K, {"follower": s.KG}, Kc)
+    return s, Kc, prepare(model, ErdSettings((lx / 2, ly / 2, 0.0), (1, 2, 3, 4, 5, 6), s.cset))
+
+
+def timed_case(em, case, settings):
+    from freefree.analysis import analyse_case
+    t0 = time.perf_counter()
+    r = analyse_case(em, case, settings)
+    return time.perf_counter() - t0, r
+
+
+def beam(n_elements: int) -> None:
+    import freefree.eigen as eigen
+    from freefree.analysis import CaseSpec, EigenSettings
+    em = follower_case(n_elements)
+    case = CaseSpec("follower", ["follower", "follower_correction"], True)
+    t_new, r_new = timed_case(em, case, EigenSettings(n_modes=10))
+    ggev_max = eigen.GGEV_MAX
+    eigen.GGEV_MAX = 10 ** 9                      # every pair by ggev: the path before shift-invert
+    try:
+        t_old, r_old = timed_case(em, case, EigenSettings(n_modes=10))
+    finally:
+        eigen.GGEV_MAX = ggev_max
+    a, b = r_new["_solution"], r_old["_solution"]
+    diff = np.abs(a.eigenvalues[2:] - b.eigenvalues[2:]) / np.abs(b.eigenvalues[2:])
+    K = r_new["_stiffness"]
+
+    def residual(sol):
+        V = sol.vectors
+        R = K.matvec(V) - em.M.matvec(V) * sol.eigenvalues
+        return float(np.max(np.linalg.norm(R, axis=0)[2:] / np.linalg.norm(K.matvec(V), axis=0)[2:]))
+
+    print(f"\nfollower beam, {em.model.dofs.size} DOF, 10 modes with left modes, control")
+    print("| solver | seconds | x faster | max relative residual ||K x - lambda M x|| / ||K x|| |")
+    print("|---|---|---|---|")
+    print(f"| LAPACK ggev, every pair (baseline) | {t_old:.2f} | 1.0 | {residual(b):.1e} |")
+    print(f"| shift-invert, block Krylov-Schur on the sparse LU ({a.solver['backend']}) | {t_new:.3f} | "
+          f"{t_old / t_new:.0f} | {residual(a):.1e} |")
+    print(f"eigenvalues (elastic): max relative difference {diff.max():.1e}; modes 3-10 differ by "
+          f"{', '.join(f'{d:.0e}' for d in diff)}")
+
+
+def block(n_dof: int, modes: int) -> None:
+    import scipy.sparse.linalg as spla
+    from threadpoolctl import threadpool_limits
+    from freefree.analysis import CaseSpec, EigenSettings
+    s, Kc, em = follower_block(n_dof)
+    settings = EigenSettings(n_modes=modes, method="lanczos")
+    t_ff, r_ff = timed_case(em, CaseSpec("follower", ["follower", "follower_correction"], False), settings)
+    t_sym, r_sym = timed_case(em, CaseSpec("dead", ["follower"], False), settings)
+    sigma = r_ff["solver"]["shift"]
+    A = (s.K + s.KG + Kc).tocsc()
+    t0 = time.perf_counter()
+    with threadpool_limits(1):
+        w = spla.eigs(A, k=modes, M=s.M.tocsc(), sigma=sigma, which="LM", return_eigenvectors=False)
+    t_sp = time.perf_counter() - t0
+    w = w[np.lexsort((w.imag, w.real))]
+    lam = r_ff["_solution"].eigenvalues
+    el = slice(6, modes)
+    diff = float(np.max(np.abs(lam[el] - w[el]) / np.abs(w[el])))
+    print(f"\nhex block with follower end pressures, {em.M.shape[0]} ERD DOF, {modes} modes, no control")
+    print("| solver | seconds | x faster than scipy eigs |")
+    print("|---|---|---|")
+    print(f"| scipy eigs(K + K^g + K^cor, M, sigma), untransformed (baseline) | {t_sp:.2f} | 1.0 |")
+    print(f"| freefree, follower case ({r_ff['solver']['backend']} LU, block Krylov-Schur, right modes) | "
+          f"{t_ff:.2f} | {t_sp / t_ff:.2f} |")
+    print(f"| freefree, the same model's symmetric case (K + K^g) | {t_sym:.2f} | {t_sp / t_sym:.2f} |")
+    print(f"follower / symmetric time: {t_ff / t_sym:.2f}; elastic eigenvalues against eigs: max relative "
+          f"difference {diff:.1e}")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--elements", type=int, nargs="+", default=[300, 500])
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--elements", type=int, default=1000)
+    ap.add_argument("--dofs", type=int, default=20000)
+    ap.add_argument("--modes", type=int, default=30)
+    ap.add_argument("--skip-beam", action="store_true")
+    ap.add_argument("--skip-block", action="store_true")
     args = ap.parse_args(argv)
-    print("| DOF | with left modes (baseline) s | right modes only s | saved | max eigenvalue difference |")
-    print("|---|---|---|---|---|")
-    for n in args.elements:
-        em = follower_case(n)
-        t_left, lam_left = timed(em, True, args.repeat)
-        t_right, lam_right = timed(em, False, args.repeat)
-        diff = np.max(np.abs(lam_left[2:] - lam_right[2:]) / np.abs(lam_left[2:]))
-        print(f"| {em.model.dofs.size} | {t_left:.2f} | {t_right:.2f} | {(1 - t_right / t_left) * 100:.0f} % | "
-              f"{diff:.1e} |")
+    if not args.skip_beam:
+        beam(args.elements)
+    if not args.skip_block:
+        block(args.dofs, args.modes)
     return 0
 
 

@@ -256,8 +256,9 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
                        operator=operator, left_vectors=eigen.left_vectors, algorithm=eigen.algorithm,
                        block=eigen.block_size, threads=eigen.threads)
     # the shifted factor (one more per shift retry), plus a direct one of K_mm unless phi_mr came from it
-    sol.solver["factorizations"] = (1 + int(sol.solver.get("shift_retries", 0)) + (0 if phi_shared else 1)
-                                    + int(discarded))
+    shifted = 0 if sol.solver.get("method") in ("dense", "dense-general") else \
+        1 + int(sol.solver.get("shift_retries", 0))
+    sol.solver["factorizations"] = shifted + (0 if phi_shared else 1) + int(discarded)
     fluid = fluid_fractions(erd_model, sol.vectors)
     out["modes"] = mode_table(sol, erd_model.M, erd_model.components, rigid_tol_hz=eigen.rigid_tol_hz,
                               fluid_fraction=fluid)

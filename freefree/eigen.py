@@ -8,8 +8,8 @@ singular, so sigma = 0 is no shift to use. The shift sigma is placed *below* the
 where lambda_RR are the Rayleigh-Ritz eigenvalues of the rigid-body subspace {I; phi_mr} (upper bounds
 of the pendulum eigenvalues). Then K - sigma M is positive definite, and its inertia (the number of
 negative pivots: a Sturm count) proves it: if a pivot is negative, an eigenvalue lies below sigma and the
-shift is lowered. Shift-invert Lanczos on (K - sigma M)^-1 M returns the eigenvalues nearest sigma, i.e.
-the lowest ones.
+shift is lowered. Shift-invert on C = (K - sigma M)^-1 M returns the eigenvalues nearest sigma, i.e.
+the lowest ones: nu = 1 / (lambda - sigma).
 
 Sparse path: the ERD system has R dense rows/columns around the sparse m-block. With
 A = K - sigma M = [[A_rr, A_rm], [A_mr, A_mm]], only A_mm is factorized, and
@@ -17,9 +17,14 @@ A = K - sigma M = [[A_rr, A_rm], [A_mr, A_mm]], only A_mm is factorized, and
     Z = A_mm^-1 A_mr,   S = A_rr - A_rm Z                         (R x R Schur complement)
     x_r = S^-1 (b_r - A_rm A_mm^-1 b_m),   x_m = A_mm^-1 b_m - Z x_r
 
-so every Lanczos step costs one pass over the factor of A_mm; inertia(A) = inertia(A_mm) + inertia(S).
+so every application of C costs one pass over the factor of A_mm, for a block of vectors at once
+(freefree.krylov: block Krylov-Schur); inertia(A) = inertia(A_mm) + inertia(S). The Ritz vectors are
+purified by one more pass and their values taken from a Rayleigh-Ritz in the M-inner product
+(:func:`refined_ritz`). A nonsymmetric K (follower prestress) is solved the same way on one LU of A_mm,
+its left modes by transposed solves with the same factor (:func:`_general_shift_invert`); LAPACK's ggev
+(every pair) only for small systems or when most modes are asked for.
 
-Dense path (small models): LAPACK on the same shifted pencil, eigh(M, A), nu = 1/(lambda - sigma).
+Dense path (small symmetric models): LAPACK on the same shifted pencil, eigh(M, A), nu = 1/(lambda - sigma).
 Eigenvalues are lambda = sigma + 1/nu of the shifted pencil (accurate to about eps |sigma| for the
 lowest modes); vectors are mass-normalised, q' Mtilde q = 1.
 """
@@ -96,8 +101,8 @@ class BorderedShiftInvert:
             self.factor = factorize(sp.csr_matrix(K.mm - sigma * M.mm), symmetric=symmetric, backend=backend)
             self.Z = np.asarray(self.factor.solve(self.A_mr)).reshape(self.A_mr.shape)
         else:
-            self.factor, self.Z = _reuse
-        self.factor_seconds = time.perf_counter() - t0 if _reuse is None else 0.0
+            self.factor, self.Z, _ = _reuse
+        self.factor_seconds = time.perf_counter() - t0 if _reuse is None else _reuse[2]
         S = (K.rr - sigma * M.rr) - self.A_rm @ self.Z
         self.S = 0.5 * (S + S.T) if symmetric else S
         self.n_negative = None
@@ -118,8 +123,8 @@ class BorderedShiftInvert:
     def with_rr(self, K: Bordered, M: Bordered) -> "BorderedShiftInvert":
         """The operator of a matrix that differs only in K_rr (control): same factor of A_mm and same
         Z = A_mm^-1 A_mr; only the R x R Schur complement is new."""
-        return BorderedShiftInvert(K, M, self.sigma, self.factor.backend, _reuse=(self.factor, self.Z),
-                                   symmetric=self.symmetric)
+        return BorderedShiftInvert(K, M, self.sigma, self.factor.backend,
+                                   _reuse=(self.factor, self.Z, self.factor_seconds), symmetric=self.symmetric)
 
     def solve_mm(self, b: np.ndarray) -> np.ndarray:
         """(K_mm - sigma M_mm)^-1 b with the stored factor."""
@@ -171,7 +176,8 @@ def mass_scaling(M: Bordered) -> np.ndarray:
     (translations against rotations), which keeps its Ritz values well conditioned."""
     mm = M.mm.diagonal() if sp.issparse(M.mm) else np.diag(M.mm)
     diag = np.abs(np.concatenate([np.diag(M.rr), np.asarray(mm).ravel()]))
-    return np.sqrt(np.maximum(diag, 1e-8 * float(diag.max(initial=1.0)) or 1.0))
+    top = float(diag.max(initial=0.0))
+    return np.sqrt(np.maximum(diag, 1e-8 * top if top > 0 else 1.0))
 
 
 def _normalised(K: Bordered, M: Bordered, lam: np.ndarray, V: np.ndarray, sigma: float):
@@ -183,13 +189,15 @@ def _normalised(K: Bordered, M: Bordered, lam: np.ndarray, V: np.ndarray, sigma:
     the stiffest element (eps ||K||)."""
     order = np.argsort(lam)
     lam, V = lam[order], V[:, order]
-    MV = M.matvec(V)
-    norms = np.sqrt(np.abs(np.einsum("ij,ij->j", V, MV)))
-    V = V / norms
-    MV = MV / norms
+    V, MV = _mass_normalised(V, None, M)
+    return lam, V, relative_residual(K, MV, lam, V, sigma)
+
+
+def relative_residual(K: Bordered, MV: np.ndarray, lam: np.ndarray, V: np.ndarray, sigma: float) -> float:
+    """max over the modes of ||K q - lambda M q|| / ((|lambda| + |sigma|) ||M q||)."""
     res = K.matvec(V) - MV * lam
     scale = np.maximum((np.abs(lam) + abs(sigma)) * np.linalg.norm(MV, axis=0), np.finfo(float).tiny)
-    return lam, V, float(np.max(np.linalg.norm(res, axis=0) / scale))
+    return float(np.max(np.linalg.norm(res, axis=0) / scale, initial=0.0))
 
 
 def _dense_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, max_tries: int):
@@ -230,7 +238,7 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
             d = mass_scaling(M)[:, None]
             r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
                                    block=settings.block, tol=tol or BLOCK_TOL)
-            lam, V = refined_ritz(op, M, r.vectors / d)
+            lam, V = refined_ritz(op, M, r.vectors / d, k)
             record = {"library": "block Krylov-Schur shift-invert (freefree.krylov), bordered Schur solve",
                       "tol": tol or BLOCK_TOL, **r.stats.to_dict()}
         return lam, V, sigma, op, attempt, record
@@ -245,22 +253,26 @@ def purified(solve, M: Bordered, X: np.ndarray) -> np.ndarray:
     return np.asarray(solve(M.matvec(X)))
 
 
-def refined_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def refined_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """Rayleigh-Ritz of C = (K - sigma M)^-1 M on span(X) in the M-inner product, where C is self-adjoint:
 
         X' = C X,   G = X' M X,   H = X' M X',   H y = theta G y,   lambda = sigma + 1 / theta
 
-    returning lambda and the purified vectors X' y (Ericsson and Ruhe: one more pass over the factor damps
-    the round-off the orthogonalizations leave in every direction, which the stiffest element's scale would
-    otherwise amplify in the residual K x - lambda M x). The values are quadratic in the vectors' error
-    and free of the round-off eps ||K|| of a Rayleigh quotient of K; the vectors of a repeated eigenvalue
-    come out M-orthogonal (the mode table's effective masses need that)."""
+    returning the k largest theta's lambda and the purified vectors X' y (see :func:`purified`). The values
+    are quadratic in the vectors' error and free of the round-off eps ||K|| of a Rayleigh quotient of K;
+    the vectors of a repeated eigenvalue come out M-orthogonal (the mode table's effective masses need that).
+    X may hold one column more than k (the two halves of a near-double pair)."""
     MX = M.matvec(X)
     Xp = np.asarray(op.solve(MX))
     G = X.T @ MX
     H = MX.T @ Xp
-    theta, Y = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
-    return op.sigma + 1.0 / theta, Xp @ Y
+    try:
+        theta, Y = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    except la.LinAlgError:
+        raise SolverError("the Ritz vectors are linearly dependent in the M-inner product (is M positive "
+                          "definite on the free DOF?)") from None
+    order = np.argsort(-theta)[:k]
+    return op.sigma + 1.0 / theta[order], Xp @ Y[:, order]
 
 
 def _arpack_symmetric(K: Bordered, M: Bordered, op: "BorderedShiftInvert", k: int, sigma: float, tol: float,
@@ -360,7 +372,11 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
     right = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, want, hermitian=False,
                                block=settings.block, tol=tol)
     lam = sigma + 1.0 / right.values
-    order = np.lexsort((lam.imag, lam.real))[:k]
+    order = np.lexsort((lam.imag, lam.real))
+    last = lam[order[k - 1]]
+    kk = k + 1 if k < order.size and abs(last.imag) > 1e-8 * abs(last) and \
+        np.isclose(lam[order[k]], np.conj(last), rtol=1e-6) else k      # never cut a (true) complex pair
+    order = order[:kk]
     lam, X = lam[order], right.vectors[:, order] / d
     info = {"method": "shift-invert-general", "nonsymmetric": True, "backend": op.factor.backend,
             "library": "block Krylov-Schur shift-invert (freefree.krylov) on an LU, bordered Schur solve",
@@ -383,7 +399,13 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
         V, _ = _mass_normalised(purified(op.solve, M, X), None, M)
         info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
         return EigenSolution(lam, V, info, None)
-    lam, V, Psi = two_sided_ritz(op, M, X, left_pairs.vectors[:, pick] / d)
+    try:
+        lam, V, Psi = two_sided_ritz(op, M, X, left_pairs.vectors[:, pick] / d)
+    except SolverError as exc:
+        info["left_vectors"] = f"{exc}: no modal superposition"
+        V, _ = _mass_normalised(purified(op.solve, M, X), None, M)
+        info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
+        return EigenSolution(lam, V, info, None)
     order = np.lexsort((lam.imag, lam.real))
     lam, V, Psi = lam[order], V[:, order], Psi[:, order]
     V, MV = _mass_normalised(V, None, M)
@@ -404,6 +426,8 @@ def two_sided_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray, Psi: n
     H = Psi.T @ M.matvec(Xp)
     G = Psi.T @ MX
     theta, Zl, Y = la.eig(H, G, left=True, right=True)
+    if not np.all(np.isfinite(theta)) or np.any(theta == 0):
+        raise SolverError("the left and right modes are not bi-orthogonalisable (Psi' M X singular)")
     return op.sigma + 1.0 / theta, Xp @ Y, purified(op.solve_transposed, M, Psi @ Zl.conj())
 
 
@@ -437,8 +461,8 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
     """The ``n_modes`` lowest modes of the ERD system (K, M).
 
     ``lambda_rr`` (Rayleigh-Ritz eigenvalues of the rigid subspace) or ``shift`` set sigma; ``method`` is
-    "auto", "dense" or "lanczos"; ``backend`` the sparse factorization ("auto": PARDISO if installed,
-    else SuperLU). ``threads`` limits the BLAS/MKL thread pools during the solve.
+    "auto", "dense" or "lanczos" (the sparse shift-invert path, whatever its algorithm); ``backend`` the
+    sparse factorization ("auto": PARDISO if installed, else SuperLU). ``threads`` limits the BLAS/MKL thread pools during the solve.
     ``operator`` is a shift-invert operator already factorized for this (K, M).
     ``left_vectors``: a nonsymmetric K also gets its bi-orthonormal left modes (for a modal FRF).
     ``algorithm``: "block" (block Krylov-Schur, ``block`` vectors per pass) or "arpack" (eigsh, symmetric only).
@@ -466,6 +490,8 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                 name = "dense" if uses_dense(n, n_modes, method, dense_max) else choose_backend(backend)
                 sol = _general_shift_invert(K, M, n_modes, sigma, name, tol, left_vectors, settings, max_tries,
                                             operator)
+                sol.solver["max_relative_residual"] = relative_residual(
+                    K, M.matvec(sol.vectors), sol.eigenvalues, sol.vectors, sol.solver["shift"])
         sol.solver["seconds"] = time.perf_counter() - t0
         sol.solver["threads"] = threads
         return sol
@@ -481,7 +507,7 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
             name = choose_backend(backend)
             lam, V, sigma_used, op, tries, record = _sparse_symmetric(K, M, n_modes, sigma, name, tol,
                                                                       max_tries, settings, operator)
-            info = {"method": "lanczos", "backend": name, "n_negative_pivots": op.n_negative,
+            info = {"method": "lanczos", "backend": op.factor.backend, "n_negative_pivots": op.n_negative,
                     "factor_nnz": op.factor.factor_nnz, "factor_seconds": op.factor_seconds, **record,
                     "block_passes": op.n_passes, "operator_solves": op.n_solves}
     lam, V, residual = _normalised(K, M, lam, V, sigma_used)

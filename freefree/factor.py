@@ -1,9 +1,12 @@
-"""Sparse factorizations behind the control solve and shift-invert Lanczos.
+"""Sparse factorizations behind the control solve and the shift-invert eigen solves.
 
-The factorization decides the speed of a sparse eigen solve (../shared/PERFORMANCE_NOTES.md): PARDISO
-(MKL, through the optional ``pypardiso`` package, symmetric-indefinite mode) is about 6x faster than
-scipy's default SuperLU on 3D models and reports the inertia of K - sigma M (a Sturm count). The
-pure-scipy fallback, SuperLU in symmetric mode with the MMD(A'+A) ordering, installs everywhere.
+The factorization decides the speed of a sparse eigen solve (benchmarks/factorizations.py, measured on a
+hex solid, a truss lattice and a shell cylinder): PARDISO (MKL, through ``pypardiso``, a default dependency
+on x86-64 Linux and Windows; symmetric-indefinite mode) is the fastest of PARDISO, CHOLMOD, MUMPS and
+SuperLU, and reports the inertia of K - sigma M (a Sturm count). Elsewhere SuperLU serves, in symmetric
+mode with METIS's nested-dissection ordering (``pymetis``, a default dependency with wheels everywhere),
+which on every family measured beats scipy's default COLAMD ordering; MMD(A'+A) where pymetis is missing.
+The memory a factor will need is checked against what is available before it is allocated.
 
 >>> import scipy.sparse as sp, numpy as np
 >>> A = sp.csr_matrix(np.array([[4.0, 1.0], [1.0, -3.0]]))
@@ -74,7 +77,7 @@ def _mkl_pardiso():
             raise _MKL["error"]
         try:
             if importlib.util.find_spec("pypardiso") is None:   # the extra that brings MKL
-                raise ImportError("pypardiso is not installed (pip install 'freefree[fast]')")
+                raise ImportError("pypardiso is not installed (it is a default dependency on x86-64 Linux and Windows)")
             fn = _load_mkl_rt().pardiso
         except (ImportError, OSError) as exc:
             _MKL["error"] = exc
@@ -218,7 +221,7 @@ class SuperLUFactor:
                 ordering = "mmd"
             else:
                 A = A[self._perm][:, self._perm].tocsc()
-        self.ordering = ordering
+        self.ordering = ordering if symmetric else "colamd"      # splu's default for a general matrix
         try:
             check_memory(SUPERLU_FILL_GUESS * 12 * A.nnz, f"the SuperLU factor of a {A.shape[0]} x "
                          f"{A.shape[1]} sparse matrix with {A.nnz} entries (a guess of its fill)")
@@ -308,7 +311,7 @@ def choose_backend(requested="auto"):
         return "pardiso" if pardiso_available() else "superlu"
     if requested == "pardiso" and not pardiso_available():
         raise SolverError("solver backend 'pardiso' was requested but pypardiso/MKL is not installed "
-                          "(pip install 'freefree[fast]')")
+                          "(a default dependency on x86-64 Linux and Windows; elsewhere SuperLU serves)")
     if requested not in ("pardiso", "superlu", "dense"):
         raise SolverError(f"unknown solver backend {requested!r}; expected auto, pardiso, superlu or dense")
     return requested
@@ -316,7 +319,8 @@ def choose_backend(requested="auto"):
 
 def factorize(A, *, symmetric: bool, backend="auto") -> Factor:
     """Factorize A once; ``solve`` then costs one pass over the factor per right-hand-side block.
-    ``backend``: a name (:func:`choose_backend`) or a callable ``(A, symmetric) -> Factor``."""
+    ``backend``: a name (:func:`choose_backend`) or a callable ``(A, symmetric) -> Factor`` (the benchmarks'
+    other candidates)."""
     if callable(backend):
         return backend(A, symmetric)
     if not sp.issparse(A):

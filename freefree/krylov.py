@@ -191,7 +191,7 @@ def block_krylov_schur(apply: Apply, n: int, k: int, *, hermitian: bool, block: 
         res = np.linalg.norm(np.vstack([H[:p, :p] @ Y - Y @ T, H[p:p + b, :p] @ Y]), axis=0)
         # the round-off floor: no residual falls below about eps times the size of the active columns of H
         floor = 10 * np.finfo(float).eps * float(np.linalg.norm(H[:p, locked:p], 2))
-        rel = res[:k] / np.abs(theta[:k])
+        rel = res[:k] / np.maximum(np.abs(theta[:k]), np.finfo(float).tiny)
         n_ok = int(np.count_nonzero(res[:k] <= np.maximum(tol * np.abs(theta[:k]), floor)))
         t_orth += time.perf_counter() - t1
         t_solve += t1 - t0
@@ -238,10 +238,12 @@ def _ritz(Hp: np.ndarray, hermitian: bool) -> tuple[np.ndarray, np.ndarray, np.n
             Yr[:, i:j + 1] /= s
             re, im = theta[i].real, theta[i].imag
             # H (y_re + i y_im) = (re + i im)(y_re + i y_im): H [y_re y_im] = [y_re y_im] [[re, im], [-im, re]]
-            T[i:j + 1, i:j + 1] = np.array([[re, im * s[1] / s[0]], [-im * s[0] / s[1], re]])
+            # columns divided by s: the block becomes S T0 S^-1
+            T[i:j + 1, i:j + 1] = np.array([[re, im * s[0] / s[1]], [-im * s[1] / s[0], re]])
             i += 2
         else:
-            Yr[:, i] = Y[:, i].real / np.linalg.norm(Y[:, i].real)
+            y = Y[:, i].real if np.any(Y[:, i].real) else Y[:, i].imag   # a lone complex value: its span
+            Yr[:, i] = y / np.linalg.norm(y)
             i += 1
     return theta.real, Yr, T
 
@@ -256,9 +258,18 @@ def _restart(basis: _Basis, H: np.ndarray, p: int, b: int, l: int, locked: int,
     E = H[p:p + b, :p].copy()
     keep = min(max(l - nl, 1), p - nl)                # active Schur vectors to keep
     cut = np.sort(np.abs(np.linalg.eigvals(H[nl:p, nl:p])))[::-1][keep - 1]
-    T22, Z22, sdim = la.schur(H[nl:p, nl:p], output="real",
-                              sort=lambda re, im: np.hypot(re, im) >= cut * (1 - 1e-12))
-    la_ = max(1, min(int(sdim) or keep, p - b - nl))
+    for slack in (1e-12, 1e-8, 1e-4):
+        try:
+            T22, Z22, sdim = la.schur(H[nl:p, nl:p], output="real",
+                                      sort=lambda re, im: np.hypot(re, im) >= cut * (1 - slack))
+            break
+        except la.LinAlgError:                        # reordering failed on a near-tie: widen the cut
+            continue
+    else:
+        raise SolverError("block Krylov-Schur: the Schur form could not be reordered for a restart")
+    la_ = max(0, min(int(sdim) or keep, l - nl))      # l <= m - b: room for the next block
+    if 0 < la_ < T22.shape[0] and T22[la_, la_ - 1] != 0:  # never cut a complex pair's 2 x 2 block
+        la_ -= 1
     l = nl + la_
     Z = np.zeros((p, l))
     Z[:nl, :nl] = np.eye(nl)
@@ -305,12 +316,15 @@ def _ritz_locked(Hp: np.ndarray, nl: int, hermitian: bool) -> tuple[np.ndarray, 
     i = 0
     while i < ta.size:
         w = 2 if i + 1 < ta.size and Ta[i + 1, i] != 0 else 1
-        Ya[:nl, i:i + w] = la.solve_sylvester(Hp[:nl, :nl], -Ta[i:i + w, i:i + w], rhs[:, i:i + w])
+        if w == 1:        # (T_L - theta) y_1 = rhs; least squares, for theta repeated among the locked ones
+            Ya[:nl, i] = np.linalg.lstsq(Hp[:nl, :nl] - Ta[i, i] * np.eye(nl), rhs[:, i], rcond=1e-12)[0]
+        else:
+            Ya[:nl, i:i + w] = la.solve_sylvester(Hp[:nl, :nl], -Ta[i:i + w, i:i + w], rhs[:, i:i + w])
         i += w
     Y = np.hstack([np.vstack([yl, np.zeros((p - nl, tl.size))]).astype(dtype), Ya])
     T = la.block_diag(Tl, Ta)
     s = np.linalg.norm(Y, axis=0)
-    Y, T = Y / s, T * s[None, :] / s[:, None]       # unit columns: H Y S^-1 = Y S^-1 (S T S^-1)
+    Y, T = Y / s, T * s[:, None] / s[None, :]       # unit columns: H (Y S^-1) = (Y S^-1)(S T S^-1)
     theta = np.concatenate([tl, ta])
     order = np.argsort(-np.abs(theta), kind="stable")
     return theta[order], Y[:, order], T[np.ix_(order, order)]

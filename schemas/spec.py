@@ -289,7 +289,8 @@ class EigenSpec(Strict):
     backend: Literal["auto", "pardiso", "superlu"] = "auto"
     shift_hz: float = Field(1.0, gt=0, description="sigma = 1.25 min(lambda_RR, 0) - (2 pi shift_hz)^2")
     rigid_tol_hz: float = Field(1e-3, gt=0, description="modes below this frequency are rigid")
-    tol: float = Field(0.0, ge=0, description="ARPACK convergence tolerance (0: machine precision)")
+    tol: float = Field(0.0, ge=0, description="relative Ritz residual at convergence of the sparse eigen "
+                       "solver (0: its default, 1e-12)")
     shape_dofs: list[DofRef] = Field(default_factory=list,
                                      description="absolute mode shapes xbar = T q at these DOF")
 

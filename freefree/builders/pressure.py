@@ -57,7 +57,10 @@ def pressure_load_stiffness(xyz: np.ndarray, faces: np.ndarray, pressure, *, n_d
         raise InputError(f"pressure faces: expected an F x 4 array of node indices, got shape {faces.shape}")
     if faces.size and (faces.min() < 0 or faces.max() >= len(xyz)):
         raise InputError("pressure faces: a node index is outside the node list")
-    p = np.broadcast_to(np.asarray(pressure, dtype=float), (len(faces),))
+    p = np.asarray(pressure, dtype=float)
+    if p.ndim > 1 or (p.ndim == 1 and p.size != len(faces)):
+        raise InputError(f"pressure: expected one value or one per face ({len(faces)}), got shape {p.shape}")
+    p = np.broadcast_to(p, (len(faces),))
     if not np.all(np.isfinite(p)):
         raise InputError("pressure: expected finite values")
     P = xyz[faces]                                            # F x 4 x 3

@@ -1,8 +1,11 @@
-"""The nonsymmetric eigen benchmark runs, and its two solves (with and without left modes) agree."""
+"""The nonsymmetric eigen benchmark runs at a small size, and each pair of solvers agrees."""
+import re
 
 
-def test_nonsymmetric_benchmark_runs_and_both_solves_agree(capsys):
+def test_nonsymmetric_benchmark_runs_and_the_solvers_agree(capsys):
     from benchmarks.nonsymmetric_eigen import main
-    assert main(["--elements", "20", "--repeat", "1"]) == 0
-    row = capsys.readouterr().out.strip().splitlines()[-1].split("|")
-    assert row[1].strip() == "42" and float(row[5]) < 1e-9
+    assert main(["--elements", "110", "--dofs", "2500", "--modes", "12"]) == 0
+    out = capsys.readouterr().out
+    assert "LAPACK ggev, every pair (baseline)" in out and "scipy eigs" in out
+    diffs = [float(x) for x in re.findall(r"max relative difference ([0-9.e+-]+)", out)]
+    assert len(diffs) == 2 and diffs[0] < 1e-6 and diffs[1] < 1e-6, out
