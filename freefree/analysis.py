@@ -69,9 +69,9 @@ class EigenSettings:
     tol: float = 0.0                # relative Ritz residual at convergence (0: the solver's default)
     shape_dofs: Sequence[Sequence[int]] = ()  # absolute mode shapes xbar = T q at these DOF
     left_vectors: bool = True       # nonsymmetric cases: the left modes too (a modal FRF needs them)
-    algorithm: str = "block"        # block (block Krylov-Schur) | arpack (eigsh, the reference)
+    algorithm: str = "auto"         # auto | block (block Krylov-Schur) | arpack (eigsh); see eigen.KrylovSettings
     block_size: int | None = None   # vectors per pass over the factor (None: from n_modes)
-    threads: int | None = 1         # BLAS/MKL threads during the solve
+    threads: int | None = None      # BLAS/MKL threads during the solve (None: all; ARPACK runs best on 1)
 
 
 @dataclass
@@ -227,7 +227,7 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
         # checked against it below)
         bare = None if case.control else rigid_subspace_eigenvalues(K, erd_model.M, np.zeros((n - K.n_r, K.n_r)))
         sigma = initial_shift(bare, eigen.shift_hz)
-        with threadpool_limits(limits=1):
+        with threadpool_limits(limits=eigen.threads):
             operator = BorderedShiftInvert(K, erd_model.M, sigma, choose_backend(eigen.backend),
                                            symmetric=symmetric)
             phi = phi_mr_shifted(K, operator.solve_mm, sigma)

@@ -119,6 +119,7 @@ class BorderedShiftInvert:
         self._Z_t = None
         self.n_solves = 0           # right-hand sides solved (vectors, not blocks)
         self.n_passes = 0           # passes over the factor (one per block of right-hand sides)
+        self.solve_seconds = 0.0    # time in those passes
 
     def with_rr(self, K: Bordered, M: Bordered) -> "BorderedShiftInvert":
         """The operator of a matrix that differs only in K_rr (control): same factor of A_mm and same
@@ -140,9 +141,11 @@ class BorderedShiftInvert:
         if np.iscomplexobj(b):
             return _complex_by_parts(self.solve, b)
         self._count(b)
+        t0 = time.perf_counter()
         R = self.R
         y_m = np.asarray(self.factor.solve(b[R:])).reshape(b[R:].shape)
         x_r = self.S_inv @ (b[:R] - self.A_rm @ y_m)
+        self.solve_seconds += time.perf_counter() - t0
         return np.concatenate([x_r, y_m - self.Z @ x_r])
 
     def solve_transposed(self, b: np.ndarray) -> np.ndarray:
@@ -233,7 +236,8 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
             continue
         n = K.shape[0]
         if settings.algorithm == "arpack":
-            lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol, settings.ncv)
+            with threadpool_limits(limits=1):     # ARPACK's small dense products are fastest on one thread
+                lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol, settings.ncv)
         else:
             d = mass_scaling(M)[:, None]
             r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
@@ -290,8 +294,10 @@ def _arpack_symmetric(K: Bordered, M: Bordered, op: "BorderedShiftInvert", k: in
         lam, V = spla.eigsh(kop, k=k, M=mop, sigma=sigma, OPinv=opinv, which="LM", tol=tol, ncv=ncv_used, v0=v0)
     except spla.ArpackNoConvergence as exc:
         raise SolverError(f"Lanczos did not converge: {exc}") from None
+    total = time.perf_counter() - t0
     return lam, V, {"library": "ARPACK shift-invert (scipy eigsh), bordered Schur solve", "ncv": ncv_used,
-                    "tol": tol, "block_passes": op.n_passes, "solve_seconds": time.perf_counter() - t0}
+                    "tol": tol, "block_size": 1, "solve_seconds": op.solve_seconds,
+                    "orthogonalization_seconds": total - op.solve_seconds}
 
 
 def _biorthonormal_left(Psi: np.ndarray, MV: np.ndarray, info: dict) -> np.ndarray | None:
@@ -433,11 +439,14 @@ def two_sided_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray, Psi: n
 
 @dataclass
 class KrylovSettings:
-    """How the sparse solves run: ``algorithm`` "block" (block Krylov-Schur, the default) or "arpack" (scipy
-    eigsh, one vector per pass: the reference), the block size (None: chosen from the number of modes) and
-    ARPACK's ncv."""
+    """How the sparse solves run: ``algorithm`` "auto", "block" (block Krylov-Schur) or "arpack" (scipy eigsh,
+    one vector per pass); the block size (None: chosen from the number of modes) and ARPACK's ncv.
 
-    algorithm: str = "block"
+    "auto" is ARPACK for a symmetric pencil and block Krylov-Schur for a nonsymmetric one: measured here
+    (benchmarks/eigen_erd.py), PARDISO's solve of a block of b right-hand sides costs about b/2 single
+    solves, so a block pass saves little while the block method needs about twice ARPACK's vectors."""
+
+    algorithm: str = "auto"
     block: int | None = None
     ncv: int | None = None
 
@@ -457,7 +466,7 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                  method: str = "auto", backend: str = "auto", tol: float = 0.0,
                  ncv: int | None = None, dense_max: int = DENSE_MAX, threads: int | None = 1,
                  max_tries: int = 8, operator: BorderedShiftInvert | None = None,
-                 left_vectors: bool = True, algorithm: str = "block", block: int | None = None) -> EigenSolution:
+                 left_vectors: bool = True, algorithm: str = "auto", block: int | None = None) -> EigenSolution:
     """The ``n_modes`` lowest modes of the ERD system (K, M).
 
     ``lambda_rr`` (Rayleigh-Ritz eigenvalues of the rigid subspace) or ``shift`` set sigma; ``method`` is
@@ -465,7 +474,8 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
     sparse factorization ("auto": PARDISO if installed, else SuperLU). ``threads`` limits the BLAS/MKL thread pools during the solve.
     ``operator`` is a shift-invert operator already factorized for this (K, M).
     ``left_vectors``: a nonsymmetric K also gets its bi-orthonormal left modes (for a modal FRF).
-    ``algorithm``: "block" (block Krylov-Schur, ``block`` vectors per pass) or "arpack" (eigsh, symmetric only).
+    ``algorithm``: "auto", "block" (block Krylov-Schur, ``block`` vectors per pass) or "arpack" (eigsh,
+    symmetric only; nonsymmetric pencils always use the block solver), see :class:`KrylovSettings`.
 
     A nonsymmetric K (follower prestress) is solved by shift-invert on one LU (sparse, or dense with
     method "dense"), or by LAPACK ggev when the system is small or most of its modes are asked for.
@@ -477,8 +487,10 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
         raise InputError(f"eigen.n_modes = {n_modes} is more than the {n} DOF of the ERD system")
     if method not in ("auto", "dense", "lanczos"):
         raise InputError(f"eigen.method: expected auto, dense or lanczos, got {method!r}")
-    if algorithm not in ("block", "arpack"):
-        raise InputError(f"eigen algorithm: expected block or arpack, got {algorithm!r}")
+    if algorithm not in ("auto", "block", "arpack"):
+        raise InputError(f"eigen algorithm: expected auto, block or arpack, got {algorithm!r}")
+    if algorithm == "auto":
+        algorithm = "arpack" if symmetric else "block"
     settings = KrylovSettings(algorithm, block, ncv)
     t0 = time.perf_counter()
     sigma = initial_shift(lambda_rr, shift_hz) if shift is None else float(shift)
