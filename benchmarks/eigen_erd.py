@@ -9,9 +9,10 @@ its peak memory (ru_maxrss) is its own.
 
 Rows:
 - freefree (auto): prepare + control + 30 modes through freefree.analysis, the job code path
-  (PARDISO when pypardiso is installed, bordered Schur shift-invert, BLAS on one thread);
-- freefree (arpack): the same ERD, control, bordered operator and factorization, with ARPACK (eigsh) doing
-  one pass over the factor per vector (the baseline of the block solver);
+  (PARDISO when pypardiso is installed, bordered Schur shift-invert, ARPACK on the shared factor);
+- freefree (block): the same ERD, control, bordered operator and factorization, with the block
+  Krylov-Schur solver (a pass over the factor per block of vectors) instead of ARPACK's one per vector,
+  which freefree (auto) uses for symmetric cases;
 - freefree (superlu): the same with the fallback factorization (SuperLU);
 - scipy eigsh default: eigsh(K + KG, M, sigma) of the untransformed model, scipy's own SuperLU shift-invert
   (the baseline; only where it finishes in minutes);
@@ -49,7 +50,7 @@ def erd_inputs(solid):
     return model, ErdSettings((lx / 2, ly / 2, 0.0), (1, 2, 3, 4, 5, 6), solid.cset)
 
 
-def run_freefree(n_dof: int, modes: int, backend: str, algorithm: str = "block") -> dict:
+def run_freefree(n_dof: int, modes: int, backend: str, algorithm: str = "auto") -> dict:
     import psutil
     from freefree.analysis import CaseSpec, EigenSettings, analyse_case, prepare
     solid = build(n_dof)
@@ -115,8 +116,8 @@ def run_dense_crossover(n_dof: int, modes: int, method: str) -> dict:
 def one(kind: str, n_dof: int, modes: int) -> dict:
     if kind == "freefree-auto":
         out = run_freefree(n_dof, modes, "auto")
-    elif kind == "freefree-arpack":
-        out = run_freefree(n_dof, modes, "auto", "arpack")
+    elif kind == "freefree-block":
+        out = run_freefree(n_dof, modes, "auto", "block")
     elif kind == "freefree-superlu":
         out = run_freefree(n_dof, modes, "superlu")
     elif kind == "eigsh-default":
@@ -158,18 +159,18 @@ def main() -> None:
         return
     print(f"# ERD + control + {a.modes} modes, 3D hex block with dead-load K^g; "
           f"{os.cpu_count()} CPUs; seconds, peak RSS MB of the row's process")
-    print("| DOF | method | seconds | x faster than scipy default | x faster than freefree (arpack) | "
+    print("| DOF | method | seconds | x faster than scipy default | x faster than freefree (auto: ARPACK) | "
           "passes over the factor | peak RSS MB | solve's memory MB | factor MB | mode 7 Hz | max rigid Hz |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n in a.sizes:
-        kinds = ["freefree-auto", "freefree-arpack", "eigsh-pardiso"]
+        kinds = ["freefree-auto", "freefree-block", "eigsh-pardiso"]
         if n <= a.superlu_max:
             kinds.append("freefree-superlu")
         if n <= a.default_max:
             kinds.append("eigsh-default")
         rows = {k: spawn(k, n, a.modes, a.timeout) for k in kinds}
         base = rows.get("eigsh-default")
-        single = rows.get("freefree-arpack")
+        single = rows.get("freefree-auto")
         for k, r in rows.items():
             if r is None or "seconds" not in r:
                 print(f"| {n} | {k} | {r} | | | | | | | | |")
