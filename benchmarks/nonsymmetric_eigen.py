@@ -80,8 +80,19 @@ def beam(n_elements: int) -> None:
     print(f"| LAPACK ggev, every pair (baseline) | {t_old:.2f} | 1.0 | {residual(b):.1e} |")
     print(f"| shift-invert, block Krylov-Schur on the sparse LU ({a.solver['backend']}) | {t_new:.3f} | "
           f"{t_old / t_new:.0f} | {residual(a):.1e} |")
-    print(f"eigenvalues (elastic): max relative difference {diff.max():.1e}; modes 3-10 differ by "
+    print(f"eigenvalues (elastic) against ggev: max relative difference {diff.max():.1e}; modes 3-10 differ by "
           f"{', '.join(f'{d:.0e}' for d in diff)}")
+    # a second dense reference, better conditioned than ggev on this pencil: LAPACK geev (balanced) of the
+    # dense shift-inverted matrix (K - sigma M)^-1 M, nu = 1 / (lambda - sigma)
+    import scipy.linalg as la
+    sigma = a.solver["shift"]
+    Kd, Md = K.to_dense(), em.M.to_dense()
+    nu = la.eigvals(la.solve(Kd - sigma * Md, Md))
+    ref = sigma + 1.0 / nu[np.argsort(-np.abs(nu))][:10]
+    ref = ref[np.lexsort((ref.imag, ref.real))]
+    d2 = np.abs(a.eigenvalues[2:] - ref[2:]) / np.abs(ref[2:])
+    print(f"eigenvalues (elastic) against geev of the dense (K - sigma M)^-1 M: max relative difference "
+          f"{d2.max():.1e}")
 
 
 def block(n_dof: int, modes: int) -> None:

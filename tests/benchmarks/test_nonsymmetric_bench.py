@@ -8,4 +8,4 @@ def test_nonsymmetric_benchmark_runs_and_the_solvers_agree(capsys):
     out = capsys.readouterr().out
     assert "LAPACK ggev, every pair (baseline)" in out and "scipy eigs" in out
     diffs = [float(x) for x in re.findall(r"max relative difference ([0-9.e+-]+)", out)]
-    assert len(diffs) == 2 and diffs[0] < 1e-6 and diffs[1] < 1e-6, out
+    assert len(diffs) == 3 and max(diffs) < 1e-6, out

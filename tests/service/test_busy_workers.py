@@ -68,7 +68,8 @@ def test_long_lapack_call_and_queued_chunks_are_not_taken_for_lost_workers(redis
         long_job = {"model": {"dof_table": ids["dof_table"], "mass": ids["mass"], "stiffness": ids["stiffness"],
                               "geometric_stiffness": {"follower": ids["KG"]}, "follower_correction": ids["KC"]},
                     "erd": {"components": [2, 6], "cset": [[1, 2], [n + 1, 2]]},
-                    "eigen": {"n_modes": 10, "method": "dense"},
+                    # a third of the modes or more: every pair by LAPACK ggev, one long GIL-holding call
+                    "eigen": {"n_modes": 340, "method": "dense"},
                     "cases": [{"name": "follower", "prestress": ["follower", "follower_correction"]}]}
         # both queued before the worker starts: it runs the chunked job's dispatch first, then the long
         # job, while the three chunks wait behind it
