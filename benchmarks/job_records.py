@@ -56,7 +56,7 @@ def measure(n: int, database_url, repeat: int) -> dict[str, float]:
     from jobs.settings import Settings
     from service.main import create_app
     from tests.service.test_api import upload_spec
-    from worker.tasks import sweep_stale
+    from jobs.sweep import sweep_stale
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         settings = Settings(_env_file=None, broker_url=None, data_dir=root / "data", database_url=database_url,

@@ -65,9 +65,9 @@ def beam(n_elements: int) -> None:
         t_old, r_old = timed_case(em, case, EigenSettings(n_modes=10))
     finally:
         eigen.GGEV_MAX = ggev_max
-    a, b = r_new["_solution"], r_old["_solution"]
+    a, b = r_new.solution, r_old.solution
     diff = np.abs(a.eigenvalues[2:] - b.eigenvalues[2:]) / np.abs(b.eigenvalues[2:])
-    K = r_new["_stiffness"]
+    K = r_new.stiffness
 
     def residual(sol):
         V = sol.vectors
@@ -110,7 +110,7 @@ def block(n_dof: int, modes: int) -> None:
         w = spla.eigs(A, k=modes, M=s.M.tocsc(), sigma=sigma, which="LM", return_eigenvectors=False)
     t_sp = time.perf_counter() - t0
     w = w[np.lexsort((w.imag, w.real))]
-    lam = r_ff["_solution"].eigenvalues
+    lam = r_ff.solution.eigenvalues
     el = slice(6, modes)
     diff = float(np.max(np.abs(lam[el] - w[el]) / np.abs(w[el])))
     print(f"\nhex block with follower end pressures, {em.M.shape[0]} ERD DOF, {modes} modes, no control")

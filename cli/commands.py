@@ -115,11 +115,10 @@ class WorkerSupervisor:
 
 def requeue_running(settings) -> None:
     """After the embedded worker died, its running jobs' messages are gone: send them again."""
-    from worker.celery_app import TASK_NAME, make_celery
-    st = settings.store()
-    app = make_celery(settings)
-    for rec in st.running_jobs():
-        app.send_task(TASK_NAME, args=[rec["id"]], task_id=rec["id"], queue=settings.queue)
+    from worker.celery_app import job_sender, make_celery
+    send = job_sender(make_celery(settings))
+    for rec in settings.store().running_jobs():
+        send(rec["id"])
 
 
 def serve(host: str, port: int, data_dir: Optional[str], concurrency: int = 1) -> int:

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 from freefree.builders.launcher import generic_launcher
 from freefree.formats.matrices import write_dof_table
-from worker.pipeline import substructure_entry
+from jobs.stored import substructure_entry
 
 LAUNCHER_CASES = [("K, no control", [], False), ("K, control", [], True),
                   ("K+Kg_dead, no control", ["dead"], False), ("K+Kg_dead, control", ["dead"], True)]

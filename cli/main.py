@@ -22,8 +22,10 @@ def _spec_error(exc: ValidationError) -> str:
 
 def cmd_run(args) -> int:
     from schemas.spec import JobSpec
-    from worker.inspect import safe_name
-    from worker.pipeline import local_resolver, run_job, to_json_ready
+    from jobs.inspect import safe_name
+    from jobs.inputs import local_resolver
+    from jobs.preflight import LocalCatalog, check_dofs
+    from jobs.runners import run_job, to_json_ready
     spec_path = Path(args.spec)
     if not spec_path.is_file():
         raise InputError(f"{spec_path}: spec file not found")
@@ -32,8 +34,9 @@ def cmd_run(args) -> int:
     except ValidationError as exc:
         raise InputError(_spec_error(exc)) from None
     base = spec_path.resolve().parent
+    check_dofs(spec, LocalCatalog(base))   # the DOF the spec names, as the service checks them, before any solve
     if spec.type in ("reduce", "liquid"):
-        from worker.pipeline import finish_stored
+        from jobs.stored import finish_stored
         out_dir = Path(args.out_dir) if args.out_dir else base / f"{safe_name(spec.name)}.{'cb' if spec.type == 'reduce' else 'liquid'}"
         result = _run_into(out_dir.resolve(), lambda folder: run_job(spec, local_resolver(base), output_dir=folder))
         refs = {k: {"path": _relative(Path(p), base)} for k, p in result["files"].items()}
@@ -125,7 +128,8 @@ def cmd_nastran_cb(args) -> int:
 
     from freefree.formats.nastran import read_extseout_cb
     from freefree.modelcheck import check_cb
-    from worker.pipeline import cb_files, substructure_entry, to_json_ready
+    from jobs.runners import to_json_ready
+    from jobs.stored import cb_files, substructure_entry
     folder = Path(args.output)
     cb, dofs = read_extseout_cb(args.op4, args.bulk, stiffness=args.stiffness, mass=args.mass,
                                 reference_point=tuple(args.point), name=args.name or Path(args.op4).stem)

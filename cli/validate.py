@@ -1,7 +1,7 @@
 """`freefree validate`: the paper's two beam benchmarks (METHOD.md section 8), FE and semi-analytical.
 
 The FE beam (10 elements) is written to files with a job spec and run through the same code path as a
-job (worker.pipeline.run_job); the semi-analytical Lagrange series comes from
+job (jobs.runners.run_job); the semi-analytical Lagrange series comes from
 freefree.validation.semianalytic. Both are printed beside the published values.
 """
 from __future__ import annotations
@@ -15,7 +15,8 @@ from freefree.builders.beam2d import planar_beam
 from freefree.formats.matrices import write_dof_table, write_mtx
 from freefree.validation.semianalytic import beam_series
 from schemas.spec import JobSpec
-from worker.pipeline import local_resolver, run_job
+from jobs.inputs import local_resolver
+from jobs.runners import run_job
 
 LENGTH, MU, EI, N_COMPRESSION, N_ELEMENTS = 1.0, 10.0, 1000.0, 2000.0, 10
 CSETS = {"ends": [[1, 2], [11, 2]], "clamped": [[1, 2], [1, 6]]}

@@ -106,9 +106,7 @@ def main(svg_path: str = "examples/launcher_iface_force.svg", mesh: int = 3):
              ("K+Kg_dead, no control", ["dead"], False), ("K+Kg_dead, control", ["dead"], True)]
     results = {}
     for name, ps, ctrl in cases:
-        t = time.perf_counter()
         results[name] = analyse_case(em, CaseSpec(name=name, prestress=ps, control=ctrl), eig)
-        results[name]["_t"] = time.perf_counter() - t
 
     print("\nuncontrolled pendulum modes (unstable, lambda < 0):")
     for name in ("K, no control", "K+Kg_dead, no control"):
@@ -126,7 +124,7 @@ def main(svg_path: str = "examples/launcher_iface_force.svg", mesh: int = 3):
         ms = np.array(r["control"]["moment_stiffness"])
         print(f"  {name:<22} control moment stiffness rx, ry = {ms[3, 3]:.5e}, {ms[4, 4]:.5e} N m/rad; "
               f"max rigid {r['max_rigid_frequency_hz']:.2e} Hz ({len(r['rigid_mode_frequencies_hz'])} rigid); "
-              f"solve {r['_t']:.2f} s")
+              f"solve {r['seconds']:.2f} s")
 
     eigen_table(results["K+Kg_dead, control"], "controlled eigen table, K + K^g_dead (up to 60 Hz)")
     print("\nstructural modes, controlled: K vs K + K^g_dead [Hz]")
@@ -150,7 +148,7 @@ def main(svg_path: str = "examples/launcher_iface_force.svg", mesh: int = 3):
     series, per_case = [], []
     for name, ps, ctrl in cases:
         r = results[name]
-        sol = r["_solution"]
+        sol = r.solution
         K = em.stiffness(ps)[0]
         if ctrl:
             K = K.with_rr(np.array(r["control"]["krr_after"]))

@@ -11,6 +11,7 @@ This is the code path every job takes (CLI, worker, validation suite, benchmarks
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -22,8 +23,8 @@ from threadpoolctl import threadpool_limits
 
 from .control import controlled, pendulum_control, phi_mr, phi_mr_shifted
 from .dofsets import DofTable, describe_dof
-from .eigen import (BorderedShiftInvert, initial_shift, lowest_modes, rigid_subspace_eigenvalues, uses_dense,
-                    uses_ggev)
+from .eigen import (BorderedShiftInvert, EigenSolution, initial_shift, lowest_modes, rigid_subspace_eigenvalues,
+                    uses_dense, uses_ggev)
 from .factor import choose_backend
 from .erd import (Bordered, RigidBodyMass, absolute_shapes, erd_form_addition, erd_transform,
                   free_rigid_motion, rigid_body_mass_properties, rigid_body_vectors, rigid_transfer,
@@ -211,8 +212,41 @@ def fluid_fractions(erd_model: ErdModel, vectors: np.ndarray) -> np.ndarray | No
     return fluid_energy_fraction(model.mass, xbar, model.dofs.indices(model.fluid_set, what="fluid_set"))
 
 
-def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> dict:
-    """Control and modes of one prestress case; a JSON-ready dict."""
+@dataclass
+class CaseResult(Mapping):
+    """One analysed prestress case: ``report``, the JSON-ready table of the case (residuals, control block,
+    mode table, solver block), which the result also reads as (``result["modes"]``); ``solution``, the eigen
+    solution (right and left modes) and ``stiffness``, the (controlled) Ktilde the modes belong to, which the
+    frequency response of the case reuses."""
+
+    report: dict
+    solution: EigenSolution
+    stiffness: Bordered
+
+    def __getitem__(self, key: str):
+        return self.report[key]
+
+    def __iter__(self):
+        return iter(self.report)
+
+    def __len__(self) -> int:
+        return len(self.report)
+
+    @property
+    def symmetric(self) -> bool:
+        return bool(self.report["symmetric"])
+
+    @property
+    def prestress(self) -> list[str]:
+        return list(self.report["prestress"])
+
+    @property
+    def modes(self) -> list[dict]:
+        return self.report["modes"]
+
+
+def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> CaseResult:
+    """Control and modes of one prestress case (:class:`CaseResult`)."""
     t0 = time.perf_counter()
     K, asym = erd_model.stiffness(case.prestress)
     symmetric = asym <= checks.SYMMETRY_TOL
@@ -274,9 +308,7 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> d
         out["mode_shapes"] = {"dofs": [list(map(int, d)) for d in eigen.shape_dofs],
                               "values": np.real(xbar).T.tolist()}
     out["seconds"] = time.perf_counter() - t0
-    out["_solution"] = sol   # for in-process callers (FRF); stripped before JSON
-    out["_stiffness"] = K    # the (controlled) Ktilde the modes belong to
-    return out
+    return CaseResult(out, sol, K)
 
 
 @dataclass
@@ -311,12 +343,12 @@ def _frf_outputs(erd_model: ErdModel, specs: Sequence[dict], prestress: Sequence
     return outs
 
 
-def analyse_frf(erd_model: ErdModel, case_result: dict, settings: FrfSettings) -> dict:
+def analyse_frf(erd_model: ErdModel, case_result: CaseResult, settings: FrfSettings) -> dict:
     """The ``frf`` block of a case: excitation Ftilde = T'F, outputs recovered through xbar = T q, by modal
     superposition on the case's modes (with residual vectors) or by a direct solve per frequency."""
-    sol, K, M = case_result["_solution"], case_result["_stiffness"], erd_model.M
+    sol, K, M = case_result.solution, case_result.stiffness, erd_model.M
     d = settings.damping
-    natural = [m["frequency_hz"] for m in case_result["modes"] if m["type"] not in ("rigid", "unstable")]
+    natural = [m["frequency_hz"] for m in case_result.modes if m["type"] not in ("rigid", "unstable")]
     fs = dict(settings.frequencies)
     clustered = fs.pop("clustered", False)
     freqs = frf.frequency_grid(start=fs.get("start"), stop=fs.get("stop"), count=fs.get("count"),
@@ -329,7 +361,7 @@ def analyse_frf(erd_model: ErdModel, case_result: dict, settings: FrfSettings) -
         parts = frf.frequency_chunks(freqs, n)
         freqs = parts[i] if i < len(parts) else freqs[:0]
     F = frf.excitation_load(erd_model.model.dofs, erd_model.X, erd_model.m_rows, settings.excitation)
-    outputs = _frf_outputs(erd_model, settings.outputs, case_result.get("prestress", ()))
+    outputs = _frf_outputs(erd_model, settings.outputs, case_result.prestress)
     rec = frf.recovery(outputs, erd_model.X, erd_model.m_rows)
     C = None
     if d.get("viscous"):
@@ -338,9 +370,9 @@ def analyse_frf(erd_model: ErdModel, case_result: dict, settings: FrfSettings) -
         C = erd_model.C
     g = d.get("structural") or 0.0
     if settings.method == "modal":
-        mode_hz = [m["frequency_hz"] for m in case_result["modes"]]
+        mode_hz = [m["frequency_hz"] for m in case_result.modes]
         zeta = frf.modal_damping(mode_hz, modal=d.get("modal"), table=d.get("table"), per_mode=d.get("per_mode"))
-        if not case_result.get("symmetric", True):            # follower prestress: right and left modes
+        if not case_result.symmetric:            # follower prestress: right and left modes
             if sol.left_vectors is None:
                 raise InputError("frf.method: the modal superposition of this nonsymmetric case needs its left "
                                  f"modes ({sol.solver.get('left_vectors', 'not computed')}); use method 'direct'")
@@ -364,5 +396,5 @@ def analyse_frf(erd_model: ErdModel, case_result: dict, settings: FrfSettings) -
     return frf.frf_block(freqs, frf.output_curves(outputs, values, freqs), info)
 
 
-__all__ = ["Model", "ErdSettings", "EigenSettings", "CaseSpec", "ErdModel", "FrfSettings", "prepare",
+__all__ = ["Model", "ErdSettings", "EigenSettings", "CaseSpec", "CaseResult", "ErdModel", "FrfSettings", "prepare",
            "analyse_case", "analyse_frf"]

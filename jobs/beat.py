@@ -1,5 +1,5 @@
 """A job's heartbeat as one conditional UPDATE, through the plain DB-API driver (sqlite3, psycopg) rather than
-SQLAlchemy: the heartbeat child (:mod:`worker.heartbeat`) starts with every job and chunk, and SQLAlchemy's
+SQLAlchemy: the heartbeat child (:mod:`jobs.heartbeat`) starts with every job and chunk, and SQLAlchemy's
 import alone takes a second on a loaded machine, longer than a short stale limit. The store runs the same
 statement (:meth:`jobs.store.Store.beat`)."""
 from __future__ import annotations

@@ -13,7 +13,7 @@ import logging
 from typing import Callable
 
 from jobs.status import JobStatus, Outbox
-from jobs.store import Store, now
+from jobs.store import Change, Store, now
 
 log = logging.getLogger("freefree.outbox")
 
@@ -47,20 +47,18 @@ def revive_for_retry(store: Store, job_id: str) -> tuple[dict | None, bool]:
     """A retry with the Idempotency-Key of ``job_id``: (record, must send). A job whose first submission
     failed because the broker was away is queued again (its message pending); a job still queued with its
     message pending (the first request died before sending) is sent by this request too."""
-    def retry(r: dict) -> None:
-        if r["status"] == JobStatus.FAILED.value and (r.get("error") or {}).get("code") == BROKER_UNAVAILABLE \
-                and not r.get("started_at"):
-            r.update(status=JobStatus.QUEUED.value, error=None, finished_at=None, outbox=Outbox.PENDING.value,
-                     progress={"stage": "queued", "fraction": 0.0})
-    rec = store.update_job(job_id, retry)
+    rec = store.get_job(job_id)
+    if rec is not None and rec["status"] == JobStatus.FAILED.value and not rec.get("started_at") \
+            and (rec.get("error") or {}).get("code") == BROKER_UNAVAILABLE:
+        rec = store.change_job(job_id, Change((JobStatus.FAILED.value,), {
+            "status": JobStatus.QUEUED.value, "error": None, "finished_at": None, "outbox": Outbox.PENDING.value,
+            "progress": {"stage": "queued", "fraction": 0.0}}, expect=(("error", rec["error"]),))).record
     return rec, rec is not None and rec["status"] == JobStatus.QUEUED.value and rec.get("outbox") == Outbox.PENDING.value
 
 
 def fail_unsent(store: Store, job_id: str, kind: str) -> None:
     """The first send of a new job failed (the broker is away): the job fails with that reason, and is
     no longer owed a message (a retry with its Idempotency-Key queues it again)."""
-    store.update_job(job_id, lambda r: r.update(
-        status=JobStatus.FAILED.value, finished_at=r.get("finished_at") or now(), outbox=None,
-        error={"code": BROKER_UNAVAILABLE, "message": f"the job could not be queued ({kind})"})
-        if r["status"] == JobStatus.QUEUED.value else None)
-
+    store.change_job(job_id, Change((JobStatus.QUEUED.value,), {
+        "status": JobStatus.FAILED.value, "finished_at": now(), "outbox": None,
+        "error": {"code": BROKER_UNAVAILABLE, "message": f"the job could not be queued ({kind})"}}))

@@ -69,7 +69,7 @@ class Settings(BaseSettings):
                                            "metadata, OP4 extraction) is killed after this")
     inspect_mode: Literal["fork", "exec"] = Field("fork", description="fork: uploads are inspected in "
                                                   "children of a preloaded forkserver; exec: in a fresh "
-                                                  "'python -m worker.inspect' process each")
+                                                  "'python -m jobs.inspect' process each")
     max_concurrent_inspections: int = Field(2, ge=1, description="uploads parsed at once by one API process")
     retry_after_seconds: int = Field(2, ge=1)
 

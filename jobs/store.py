@@ -9,7 +9,7 @@ Layout under the data directory::
 
 A job record reads as a dict (the keys of the former JSON record, plus ``chunks`` and ``runner``). Every
 change of a record is one transaction that reads the row with the database's write lock and writes it
-back (:meth:`Store.update_job`), so a redelivered task, a cancel racing a finish, two reapers or two
+back when the change's condition on the status and attempt holds (:meth:`Store.change_job`), so a redelivered task, a cancel racing a finish, two reapers or two
 submissions with one Idempotency-Key end in one consistent record. Unknown or malformed ids read as None.
 """
 from __future__ import annotations
@@ -39,7 +39,7 @@ from jobs.paging import Cursor
 from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
 
 __all__ = ["ACTIVE", "TERMINAL", "ID_RE", "Store", "now", "ago", "parse_time", "new_id", "valid_id",
-           "atomic_write_bytes", "atomic_write_json", "Claim"]
+           "atomic_write_bytes", "atomic_write_json", "Change", "Changed", "ChunkDone", "Claim", "chunk_progress"]
 
 ID_RE = re.compile(r"^(mat|job)_[0-9a-f]{32}$")
 
@@ -121,6 +121,43 @@ def new_record(owner: str, spec: dict, job_id: str) -> dict:
             "started_at": None, "finished_at": None, "heartbeat_at": None, "attempts": 0,
             "name": spec.get("name"), "spec": spec, "runner": None, "outbox": Outbox.PENDING.value,
             "sent_at": None, "joining": False}
+
+
+@dataclass(frozen=True)
+class Change:
+    """One conditional change of a job record: the fields in ``values`` are set only while the record's
+    status is one of ``when``, (if given) its attempt count still equals ``attempt`` and the fields named in
+    ``expect`` still hold what the change was decided on. Applied in one
+    transaction under the row's write lock (:meth:`Store.change_job`), so of two racing changes (a cancel
+    and a finish, two reapers, a redelivery and its original) exactly the first applies."""
+    when: tuple[str, ...]
+    values: dict
+    attempt: Optional[int] = None
+    expect: tuple[tuple[str, Any], ...] = ()     # further fields that must still hold these values
+
+    def applies_to(self, rec: dict) -> bool:
+        return rec["status"] in self.when and \
+            (self.attempt is None or int(rec.get("attempts") or 0) == self.attempt) and \
+            all(rec.get(k) == v for k, v in self.expect)
+
+
+@dataclass(frozen=True)
+class Changed:
+    """The outcome of :meth:`Store.change_job`: the record as it now stands (None: no such job) and
+    whether the change applied."""
+    record: Optional[dict]
+    applied: bool
+
+
+@dataclass(frozen=True)
+class ChunkDone:
+    """A chunk recorded as done: the job record, and whether this chunk completed the set (it joins)."""
+    record: Optional[dict]
+    last: bool
+
+
+def chunk_progress(done: int, n: int) -> dict:
+    return {"stage": f"frequency response: {done} of {n} chunks", "fraction": done / n}
 
 
 @dataclass(frozen=True)
@@ -377,9 +414,24 @@ class Store:
         with self.db.reading() as conn:
             return self._read(conn, jid)
 
+    def change_job(self, jid: str, change: Change) -> Changed:
+        """Apply ``change`` if its condition holds on the record as it is now (read with the write lock):
+        one transaction that also keeps the owner's counts, the chunk states and the attempts in step."""
+        if not valid_id(jid, "job"):
+            return Changed(None, False)
+        with self.db.writing() as conn:
+            old = self._read(conn, jid, lock=True)
+            if old is None or not change.applies_to(old):
+                return Changed(old, False)
+            new = {**old, **change.values}
+            if new != old:
+                self._write(conn, old, new)
+            return Changed(new, True)
+
     def update_job(self, jid: str, fn: Callable[[dict], Optional[dict]]) -> Optional[dict]:
-        """One transaction: read the record with the write lock, ``fn(record)`` edits it in place (or returns
-        a new one), write it back; return the stored record, or None for an unknown id. ``fn`` runs once."""
+        """One transaction: read the record with the write lock, ``fn(record)`` edits a copy in place (or
+        returns a new one), write it back; return the stored record, or None for an unknown id. The
+        lifecycle uses :meth:`change_job`; this is for migrations and for tests that set up a state."""
         if not valid_id(jid, "job"):
             return None
         with self.db.writing() as conn:
@@ -448,6 +500,26 @@ class Store:
             conn.execute(update(t.jobs).where(t.jobs.c.id == jid).values(heartbeat_at=now(),
                                                                           version=t.jobs.c.version + 1))
             return Claim(True, self._read(conn, jid), retaken)
+
+    def finish_chunk(self, jid: str, chunk: int, n: int) -> ChunkDone:
+        """Mark chunk ``chunk`` of ``n`` done (its partial result is stored); the chunk that completes a
+        running job's set also takes the join (``joining``), so exactly one chunk joins."""
+        with self.db.writing() as conn:
+            old = self._read(conn, jid, lock=True)
+            if old is None:
+                return ChunkDone(None, False)
+            chunks = old.get("chunks") or {}
+            done = sorted(set(chunks.get("done", [])) | {int(chunk)})
+            new = {**old, "chunks": {**chunks, "of": n, "done": done,
+                                     "started": sorted(set(chunks.get("started", [])) | {int(chunk)})}}
+            running = old["status"] == JobStatus.RUNNING.value
+            last = running and len(done) == n and not old.get("joining")
+            if last:
+                new["joining"] = True
+            if running:
+                new["progress"] = chunk_progress(len(done), n)
+            self._write(conn, old, new)
+            return ChunkDone(new, last)
 
     def iter_jobs(self, owner: Optional[str] = None) -> Iterator[dict]:
         q = select(t.jobs.c.id).order_by(t.jobs.c.created_at)

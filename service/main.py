@@ -14,8 +14,8 @@ from jobs.settings import Settings, get_settings
 from schemas.errors import ErrorBody
 from service import errors, routes_jobs, routes_matrices
 from service.body_limit import BodyLimit
-from worker.celery_app import make_celery
-from worker.tasks import sweep_stale
+from jobs.sweep import sweep
+from worker.celery_app import job_sender, make_celery
 
 log = logging.getLogger("freefree.service")
 
@@ -37,17 +37,10 @@ async def _sweeper(app: FastAPI) -> None:
     anyone polling it; send again the FRF chunks that have waited past ``chunk_wait_seconds`` and the
     messages the outbox owes; remove partial uploads left by a dead API process."""
     settings: Settings = app.state.settings
-
-    def once():
-        app.state.store.remove_partial_uploads(settings.partial_upload_seconds)
-        return sweep_stale(app.state.store, stale_after=settings.stale_after_seconds,
-                           max_attempts=settings.max_attempts,
-                           enqueue=lambda jid: routes_jobs.enqueue(app, jid),
-                           chunk_wait=settings.chunk_wait_seconds, resend_after=settings.resend_after_seconds)
     while True:
         await asyncio.sleep(settings.sweep_interval)
         try:
-            done = await asyncio.to_thread(once)
+            done = await asyncio.to_thread(sweep, app.state.store, settings, app.state.send_job)
             if done:
                 log.warning("stale-job sweep: %s", ", ".join(f"{k} {v}" for k, v in done.items()))
         except Exception:  # noqa: BLE001 - the sweeper must outlive a bad sweep
@@ -106,6 +99,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     app.state.store = settings.store()            # the database is migrated to the newest schema here
     app.state.store.remove_partial_uploads(settings.partial_upload_seconds)
     app.state.celery = make_celery(settings)
+    app.state.send_job = job_sender(app.state.celery)       # the one place a job's message is sent from
     errors.install(app)
     app.include_router(routes_matrices.router)
     app.include_router(routes_jobs.router)

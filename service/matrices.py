@@ -1,6 +1,6 @@
 """Reading an upload: metadata per matrix (and OP4 extraction), in a short-lived inspector process.
 
-The API process never loads a matrix: ``python -m worker.inspect`` (freefree's own readers) parses the
+The API process never loads a matrix: ``python -m jobs.inspect`` (freefree's own readers) parses the
 stored upload with a timeout and answers JSON, so a 4 GB upload costs the server its stream buffers
 only. Bad input comes back as :class:`InputError` (422); a timeout or a killed inspector as an ApiError.
 """
@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Optional
 
 from service.errors import ApiError
-from worker.inspect import InspectFailed, run_inspect
+from jobs.inspect import InspectFailed, run_inspect
 
 
 async def analyse(path: Path, fmt: str, filename: Optional[str], *, max_entries: int, timeout: float,

@@ -8,22 +8,22 @@ import re
 import time
 from typing import Literal, Optional
 
-from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
+from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 from pydantic import BaseModel
 
-from freefree.dofsets import DofTable, describe_dof
 from freefree.errors import InputError
-from schemas.errors import ErrorBody
-from schemas.spec import JobSpec, split_reference_key
-from service.dependencies import principal, store
-from jobs import outbox
+from jobs import lifecycle, outbox
+from jobs.access import owned_job
 from jobs.paging import next_cursor
-from jobs.store import ACTIVE, TERMINAL, Store, new_id, now
+from jobs.preflight import PreflightError, StoreCatalog, check_spec
+from jobs.status import JobStatus as JobState
+from jobs.store import ACTIVE, TERMINAL, Store, new_id
+from schemas.errors import ErrorBody
+from schemas.spec import JobSpec
+from service.dependencies import principal, store
 from service.errors import ApiError, not_found, page_cursor
-from worker.celery_app import TASK_NAME
-from worker.tasks import is_stale, reap_job
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -67,175 +67,17 @@ def public(rec: dict) -> dict:
 
 
 def _owned(st: Store, job_id: str, who: str) -> dict:
-    rec = st.get_job(job_id)
-    if rec is None or rec.get("owner") != who:
+    rec = owned_job(st, job_id, who)
+    if rec is None:
         raise not_found("job", job_id)
     return rec
-
-
-def validate_refs(spec: JobSpec, st: Store, who: str, max_frequencies: int) -> None:
-    """Referenced uploads exist, belong to the caller, are of the right kind and agree in size with their
-    part's DOF table (the model's, or each substructure's); the FRF grid is within the configured number of
-    points."""
-    if spec.frf is not None and spec.frf.frequencies.declared_points() > max_frequencies:
-        raise ApiError(422, "invalid_input", f"frf.frequencies: {spec.frf.frequencies.declared_points()} points "
-                       f"is more than the configured limit of {max_frequencies} (FREEFREE_MAX_FREQUENCIES)")
-    n_dof: dict[str, int] = {}
-    shapes: dict[str, list[int]] = {}
-    for where, ref in spec.references().items():
-        if ref.path is not None:
-            raise ApiError(422, "path_reference", f"{where}: the service takes uploaded matrices by id "
-                           f"({{\"id\": ...}}); upload {ref.path!r} with POST /v1/matrices first")
-        meta = st.get_matrix(ref.id)
-        if meta is None or meta.get("owner") != who:
-            raise ApiError(422, "unknown_matrix", f"{where}: no uploaded matrix with id {ref.id!r}")
-        if ref.name is not None and ref.name.lower() != str(meta.get("name", "")).lower() and \
-                ref.name.lower() != str(meta.get("op4_name") or "").lower():
-            raise ApiError(422, "invalid_input", f"{where}: matrix {ref.id!r} is named {meta.get('name')!r}, "
-                           f"not {ref.name!r} (each matrix of an OP4 file has its own id)")
-        if where.endswith((".dof_table", ".dtm_dofs")):
-            if meta.get("kind") != "dof_table":
-                raise ApiError(422, "invalid_input", f"{where}: {ref.id!r} is a matrix, not a CSV DOF table")
-            if where.endswith(".dof_table"):
-                n_dof[split_reference_key(where)[0]] = int(meta["n_dof"])
-        else:
-            if meta.get("kind") != "matrix":
-                raise ApiError(422, "invalid_input", f"{where}: {ref.id!r} is a DOF table, not a matrix")
-            shapes[where] = list(meta["shape"])
-    validate_dofs(spec, st)
-    system_n = n_dof.get("model")                        # substructures: known only once assembled
-    for where, shape in shapes.items():
-        part, key = split_reference_key(where)
-        if part == "frf":                                # an OTM: n_out x N
-            if system_n is not None and shape[1] != system_n:
-                raise ApiError(422, "invalid_input", f"{where}: {shape[0]} x {shape[1]} has {shape[1]} columns; "
-                               f"an output transformation matrix needs one per DOF ({system_n})")
-            continue
-        if shape[0] != shape[1] and key not in ("dtm", "modal_rigid"):
-            raise ApiError(422, "invalid_input", f"{where}: expected a square matrix, got {shape[0]} x "
-                           f"{shape[1]}")
-        if key == "modal_rigid" and shape[1] != 6:
-            raise ApiError(422, "invalid_input", f"{where}: {shape[0]} x {shape[1]}, expected one row per modal "
-                           "coordinate and 6 columns (the rigid-body motions about the origin)")
-        if key in ("erd_mass", "erd_stiffness", "dtm", "modal_rigid"):   # (R+N) square; n_out x n; n_q x 6
-            continue
-        if part in n_dof and shape[0] != n_dof[part]:
-            raise ApiError(422, "invalid_input", f"{where}: {shape[0]} x {shape[1]} does not match the "
-                           f"{part} DOF table's {n_dof[part]} DOF")
-
-
-def spec_dof_sets(spec: JobSpec) -> dict[str, dict[str, list]]:
-    """Every DOF set the spec names, by the part whose DOF table must hold it ("model", "substructures[a]",
-    or "system": any substructure's table) and where it sits in the spec."""
-    system = "model" if spec.model is not None else "system"
-    sets: dict[str, dict[str, list]] = {system: {}}
-    if spec.erd is not None:
-        sets[system]["erd.cset"] = [tuple(d) for d in spec.erd.cset]
-    sets[system]["eigen.shape_dofs"] = [tuple(d) for d in spec.eigen.shape_dofs]
-    if spec.model is not None and spec.model.fluid_set:
-        sets["model"]["model.fluid_set"] = [tuple(d) for d in spec.model.fluid_set]
-    for sub in spec.substructures or []:
-        part = sets.setdefault(f"substructures[{sub.name}]", {})
-        if sub.fluid_set:
-            part[f"substructures[{sub.name}].fluid_set"] = [tuple(d) for d in sub.fluid_set]
-        if sub.reduce is not None:
-            part[f"substructures[{sub.name}].reduce.boundary"] = [tuple(d) for d in sub.reduce.boundary]
-            part[f"substructures[{sub.name}].reduce.residual_dofs"] = [tuple(d) for d in sub.reduce.residual_dofs]
-            if sub.reduce.output_dofs is not None:
-                part[f"substructures[{sub.name}].reduce.output_dofs"] = [tuple(d) for d in sub.reduce.output_dofs]
-    if spec.frf is not None:
-        for i, e in enumerate(spec.frf.excitation):
-            sets[system][f"frf.excitation[{i}].dof"] = [tuple(e.dof)]
-        for o in spec.frf.outputs:
-            if o.dof is not None:
-                sets[system][f"frf.outputs[{o.name}].dof"] = [tuple(o.dof)]
-    return sets
-
-
-def _dof_table(st: Store, ref, where: str) -> DofTable:
-    meta = st.get_matrix(ref.id)
-    text = st.matrix_path(meta).read_bytes().decode("utf-8-sig", errors="replace")
-    return DofTable.from_csv_text(text, source=where)
-
-
-def _boundary_of(sub, table: DofTable) -> set[tuple[int, int]]:
-    """The DOF a substructure brings to the system: all of a full one, the boundary of one reduced in the
-    job, the first n_boundary rows of an uploaded CB model."""
-    if sub.reduce is not None:
-        return {(int(g), int(c)) for g, c in sub.reduce.boundary}
-    rows = range(table.size) if sub.form == "full" else range(min(int(sub.n_boundary), table.size))
-    return {(int(table.grid[r]), int(table.component[r])) for r in rows}
-
-
-def _system_dofs(spec: JobSpec, tables: dict[str, DofTable]) -> set[tuple[int, int]]:
-    """The physical DOF the assembled system will have (:func:`_boundary_of` over the substructures)."""
-    known: set[tuple[int, int]] = set()
-    for sub in spec.substructures:
-        known |= _boundary_of(sub, tables[f"substructures[{sub.name}]"])
-    return known
-
-
-def _check_substructure_dofs(spec: JobSpec, st: Store, tables: dict[str, DofTable]) -> None:
-    """A substructure_dof output names a DOF its substructure can recover: any DOF of a full one; of one
-    reduced in the job, a boundary DOF or one of its output DOF (default: every DOF); of an uploaded CB model,
-    a boundary DOF or a row of its dtm_dofs."""
-    subs = {s.name: s for s in spec.substructures or []}
-    for o in (spec.frf.outputs if spec.frf is not None else []):
-        if o.substructure_dof is None:
-            continue
-        sub, dof = subs[o.substructure_dof.substructure], tuple(map(int, o.substructure_dof.dof))
-        where = f"frf.outputs[{o.name}].substructure_dof"
-        table = tables[f"substructures[{sub.name}]"]
-        if sub.form == "full" and (sub.reduce is None or sub.reduce.output_dofs is None):
-            table.indices([dof], what=where)
-            continue
-        recoverable = _boundary_of(sub, table)
-        if sub.reduce is not None:
-            recoverable |= {(int(g), int(c)) for g, c in sub.reduce.output_dofs}
-        elif sub.dtm_dofs is not None:
-            dt = _dof_table(st, sub.dtm_dofs, f"substructures[{sub.name}].dtm_dofs")
-            recoverable |= {(int(g), int(c)) for g, c in zip(dt.grid, dt.component)}
-        if dof not in recoverable:
-            raise InputError(f"{where}: {describe_dof(*dof)} cannot be recovered from substructure {sub.name!r} "
-                             "(not a boundary DOF, nor a row of its data-recovery matrix)")
-
-
-def validate_dofs(spec: JobSpec, st: Store) -> None:
-    """The DOF the spec names exist in the uploaded DOF tables (CSV: read here, they are small); a system
-    DOF of a substructure job must be one the assembled system will have. (A liquid job names none.)"""
-    if spec.type == "liquid":
-        return
-    try:
-        tables = {"model": _dof_table(st, spec.model.dof_table, "model.dof_table")} if spec.model is not None \
-            else {f"substructures[{s.name}]": _dof_table(st, s.dof_table, f"substructures[{s.name}].dof_table")
-                  for s in spec.substructures}
-        known = _system_dofs(spec, tables) if spec.substructures else set()
-        for part, named in spec_dof_sets(spec).items():
-            for where, entries in named.items():
-                if part != "system":
-                    tables[part].indices(entries, what=where)
-                    continue
-                missing = [d for d in entries if (int(d[0]), int(d[1])) not in known]
-                if missing:
-                    raise InputError(f"{where}: DOF (grid {missing[0][0]}, component {missing[0][1]}) is not a DOF "
-                                     "of the assembled system (not in a full substructure, nor on the boundary of "
-                                     "a reduced or CB one)")
-        _check_substructure_dofs(spec, st, tables)
-    except InputError as exc:
-        raise ApiError(422, "invalid_input", str(exc)) from None
-
-
-def enqueue(app: FastAPI, job_id: str) -> None:
-    app.state.celery.send_task(
-        TASK_NAME, args=[job_id], task_id=job_id, queue=app.state.settings.queue, retry=True,
-        retry_policy={"max_retries": 2, "interval_start": 0.2, "interval_step": 0.5, "interval_max": 1.0})
 
 
 async def _send_new(request: Request, st: Store, job_id: str) -> None:
     """Send a recorded job's message (the outbox: it is pending in the record until sent); a broker that is
     away fails the job (503), and a retry with its Idempotency-Key queues it again."""
     try:
-        await run_in_threadpool(outbox.send, st, job_id, lambda j: enqueue(request.app, j))
+        await run_in_threadpool(outbox.send, st, job_id, request.app.state.send_job)
     except Exception as exc:  # noqa: BLE001 - broker down
         await run_in_threadpool(outbox.fail_unsent, st, job_id, type(exc).__name__)
         raise ApiError(503, "broker_unavailable", f"the job could not be queued: the broker is not reachable "
@@ -263,7 +105,12 @@ def _register_job(request: Request, spec: JobSpec, who: str, st: Store,
     """Validate the spec against the caller's uploads and record its job (with the Idempotency-Key bound
     to it in the same transaction); (record, its message must be sent by this request)."""
     settings = request.app.state.settings
-    validate_refs(spec, st, who, settings.max_frequencies)
+    try:
+        check_spec(spec, StoreCatalog(st, who), settings.max_frequencies)
+    except PreflightError as exc:
+        raise ApiError(422, exc.code, str(exc)) from None
+    except InputError as exc:
+        raise ApiError(422, "invalid_input", str(exc)) from None
     body = spec.model_dump(mode="json")
     spec_hash = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
     if idempotency_key:
@@ -301,10 +148,10 @@ async def _reap(request: Request, st: Store, rec: dict) -> dict:
     """A running job whose heartbeat stopped has lost its worker: queue it again, or fail it past the
     attempt limit (the background sweeper does the same for jobs nobody polls)."""
     settings = request.app.state.settings
-    if not is_stale(rec, settings.stale_after_seconds):
+    if not lifecycle.is_stale(rec, settings.stale_after_seconds):
         return rec
-    await run_in_threadpool(reap_job, st, rec["id"], stale_after=settings.stale_after_seconds,
-                            max_attempts=settings.max_attempts, enqueue=lambda j: enqueue(request.app, j))
+    await run_in_threadpool(lifecycle.reap, st, rec["id"], stale_after=settings.stale_after_seconds,
+                            max_attempts=settings.max_attempts, enqueue=request.app.state.send_job)
     return st.get_job(rec["id"]) or rec
 
 
@@ -463,12 +310,7 @@ def frf_svg(job_id: str, output: str, request: Request, who: str = Depends(princ
 @router.post("/{job_id}/cancel", response_model=JobStatus, responses=ERRORS)
 def cancel_job(job_id: str, who: str = Depends(principal), st: Store = Depends(store)):
     _owned(st, job_id, who)
-
-    def cancel(r):
-        if r["status"] in ACTIVE:
-            r.update(status="cancelled", finished_at=now(),
-                     error={"code": "cancelled", "message": "cancelled by the client"})
-    rec = st.update_job(job_id, cancel)
-    if rec["status"] in ("succeeded", "failed"):
+    rec = lifecycle.cancel(st, job_id)
+    if rec["status"] in (JobState.SUCCEEDED.value, JobState.FAILED.value):
         raise ApiError(409, "already_finished", f"job {job_id} has {rec['status']} already")
     return public(rec)

@@ -7,14 +7,15 @@ from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel
 
 from freefree.errors import InputError
+from jobs.access import QuotaExceeded, check_room, owned_matrix
+from jobs.inspect import choose_format
+from jobs.paging import next_cursor
+from jobs.store import Store
 from schemas.errors import ErrorBody
 from service import matrices as mx
 from service import uploads
 from service.dependencies import principal, store
-from jobs.paging import next_cursor
 from service.errors import ApiError, not_found, page_cursor
-from worker.inspect import choose_format
-from jobs.store import Store
 
 router = APIRouter(prefix="/v1/matrices", tags=["matrices"])
 
@@ -65,13 +66,26 @@ UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-dat
                               "description": "default: from the file name"}}}}}}}
 
 
+def _room(st: Store, who: str, size: int, max_stored_bytes: int) -> None:
+    """403 when an upload (of ``size`` bytes; 0: before it is received) would exceed the owner's quota."""
+    try:
+        check_room(st, who, size, max_stored_bytes, f"this upload ({size} bytes)" if size else "an upload")
+    except QuotaExceeded as exc:
+        raise ApiError(403, "quota_exceeded", str(exc)) from None
+
+
+def _owned(st: Store, matrix_id: str, who: str) -> dict:
+    meta = owned_matrix(st, matrix_id, who)
+    if meta is None:
+        raise not_found("matrix", matrix_id)
+    return meta
+
+
 @router.post("", status_code=201, response_model=MatrixList, responses=UPLOAD_ERRORS, openapi_extra=UPLOAD_BODY,
              summary="Upload a matrix file (Matrix Market, .npy, .npz, OP4) or a CSV DOF table")
 async def upload_matrix(request: Request, who: str = Depends(principal), st: Store = Depends(store)):
     settings = request.app.state.settings
-    if settings.max_stored_bytes and st.stored_bytes(who) >= settings.max_stored_bytes:
-        raise ApiError(403, "quota_exceeded", f"the stored matrices of {who!r} reach the limit of "
-                       f"{settings.max_stored_bytes} bytes; delete some first")
+    _room(st, who, 0, settings.max_stored_bytes)
     part = st.new_upload_path()
     created: list[dict] = []
     try:
@@ -81,9 +95,7 @@ async def upload_matrix(request: Request, who: str = Depends(principal), st: Sto
                                    max_bytes=settings.max_matrix_bytes,
                                    timeout=settings.inspect_timeout_seconds, mode=settings.inspect_mode,
                                    limiter=getattr(request.app.state, "inspect_limiter", None))
-        if settings.max_stored_bytes and st.stored_bytes(who) + up.size > settings.max_stored_bytes:
-            raise ApiError(403, "quota_exceeded", f"this upload would take {who!r} past the stored-bytes limit "
-                           f"of {settings.max_stored_bytes}")
+        _room(st, who, up.size, settings.max_stored_bytes)
         for e in entries:
             source = e.pop("source")
             created.append(st.add_matrix(who, {**e, "sha256": up.sha256, "upload_name": up.filename},
@@ -108,16 +120,11 @@ def list_matrices(who: str = Depends(principal), st: Store = Depends(store), lim
 
 @router.get("/{matrix_id}", response_model=MatrixInfo, responses=ERRORS)
 def get_matrix(matrix_id: str, who: str = Depends(principal), st: Store = Depends(store)):
-    meta = st.get_matrix(matrix_id)
-    if meta is None or meta.get("owner") != who:
-        raise not_found("matrix", matrix_id)
-    return public(meta)
+    return public(_owned(st, matrix_id, who))
 
 
 @router.delete("/{matrix_id}", status_code=204, responses=ERRORS)
 def delete_matrix(matrix_id: str, who: str = Depends(principal), st: Store = Depends(store)):
-    meta = st.get_matrix(matrix_id)
-    if meta is None or meta.get("owner") != who:
-        raise not_found("matrix", matrix_id)
+    _owned(st, matrix_id, who)
     st.delete_matrix(matrix_id)
     return Response(status_code=204)

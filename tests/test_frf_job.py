@@ -10,7 +10,8 @@ import scipy.sparse as sp
 from cli.main import main
 from cli.validate import write_beam_example
 from schemas.spec import JobSpec
-from worker.pipeline import local_resolver, run_job
+from jobs.inputs import local_resolver
+from jobs.runners import run_job
 
 FRF = {"frequencies": {"start": 5.0, "stop": 250.0, "count": 300},
        "damping": {"structural": 0.02}, "method": "modal", "residual_vectors": False,
@@ -130,7 +131,8 @@ def test_cli_writes_plots(tmp_path, capsys):
 
 
 def test_direct_frf_in_chunks_joins_to_the_single_run_exactly(tmp_path):
-    from worker.pipeline import join_chunks, to_json_ready
+    from jobs.chunks import join_chunks
+    from jobs.runners import to_json_ready
     frf = dict(FRF, method="direct", chunks=3)
     path, _ = beam_spec(tmp_path, frf, n_modes=8)
     spec = JobSpec.model_validate_json(path.read_text())

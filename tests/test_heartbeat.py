@@ -1,4 +1,4 @@
-"""The job heartbeat (worker.heartbeat): beaten by a process of its own, so that a worker busy in a
+"""The job heartbeat (jobs.heartbeat): beaten by a process of its own, so that a worker busy in a
 GIL-holding LAPACK call keeps its job alive, while a dead worker's job still goes stale; and a job whose
 frequency-response chunks wait in the queue is not taken for lost."""
 from __future__ import annotations
@@ -12,7 +12,9 @@ import time
 from pathlib import Path
 
 from jobs.store import Store, now
-from worker.tasks import Heartbeat, is_stale, sweep_stale
+from jobs.execute import Heartbeat
+from jobs.lifecycle import is_stale
+from jobs.sweep import sweep_stale
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -39,7 +41,7 @@ def _alive(pid: int) -> bool:
 WORKER = """
 import sys, time
 from jobs.store import Store
-from worker.tasks import Heartbeat
+from jobs.execute import Heartbeat
 hb = Heartbeat(Store(sys.argv[1]), sys.argv[2], 0.2)
 print(hb._proc.pid, flush=True)
 time.sleep(600)
@@ -126,7 +128,7 @@ def test_chunks_that_wait_too_long_are_sent_again_without_a_new_attempt(tmp_path
 
 
 def test_a_chunk_sent_again_after_it_was_done_is_not_run_twice(tmp_path):
-    from worker.tasks import execute_chunk
+    from jobs.execute import execute_chunk
     st = Store(tmp_path)
     # the spec is not a valid job: running the chunk would raise, skipping it does not
     jid = _running_job(st, chunks={"of": 3, "done": [1], "started": [1], "dispatched_at": now()})
@@ -137,7 +139,7 @@ def test_a_chunk_sent_again_after_it_was_done_is_not_run_twice(tmp_path):
 def test_a_heartbeat_process_that_cannot_start_falls_back_to_a_thread(tmp_path, monkeypatch):
     """Something in the worker's folder that shadows a module does not reach the isolated child; a child that
     dies before saying ready is replaced by a thread, so the job still beats."""
-    import worker.heartbeat
+    import jobs.heartbeat
     st = Store(tmp_path / "data")
     (tmp_path / "worker.py").write_text("raise SystemExit('a stray worker.py')\n")
     monkeypatch.chdir(tmp_path)
@@ -145,7 +147,7 @@ def test_a_heartbeat_process_that_cannot_start_falls_back_to_a_thread(tmp_path, 
     hb = Heartbeat(st, jid, 0.1)
     assert hb._proc is not None and hb._proc.poll() is None          # the isolated child runs
     hb.set()
-    monkeypatch.setattr(worker.heartbeat, "LAUNCH", "raise SystemExit(3)")
+    monkeypatch.setattr(jobs.heartbeat, "LAUNCH", "raise SystemExit(3)")
     t0 = _beat(st, jid)
     hb = Heartbeat(st, jid, 0.1)
     try:
@@ -157,7 +159,7 @@ def test_a_heartbeat_process_that_cannot_start_falls_back_to_a_thread(tmp_path, 
 
 
 def test_a_redispatch_sends_only_chunks_never_started_and_a_failed_send_is_tried_again(tmp_path):
-    from worker.tasks import _dispatch_chunks
+    from jobs.execute import _dispatch_chunks
     st = Store(tmp_path)
     jid = _running_job(st, chunks={"of": 4, "done": [0], "started": [0, 1], "dispatched_at": now()})
     sent = []

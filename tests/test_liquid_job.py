@@ -14,7 +14,9 @@ from freefree.builders.beam3d import beam3d
 from freefree.errors import InputError
 from freefree.formats.matrices import read_dof_table, write_dof_table
 from schemas.spec import JobSpec
-from worker.pipeline import finish_stored, local_resolver, run_job
+from jobs.inputs import local_resolver
+from jobs.runners import run_job
+from jobs.stored import finish_stored
 
 G = 9.81
 
@@ -174,10 +176,10 @@ def test_flexible_box_tank_through_jobs_equals_the_builder(tmp_path):
 
 
 def test_the_worker_stores_a_liquid_jobs_files_as_matrices(tmp_path):
-    """What the worker does with a liquid job's files (worker.tasks.store_cb_files): each becomes a stored
+    """What the worker does with a liquid job's files (jobs.stored.store_cb_files): each becomes a stored
     matrix of the job's owner, described like an upload (the ERD-form one is (R + n) square)."""
     from jobs.store import Store
-    from worker.tasks import store_cb_files
+    from jobs.stored import store_cb_files
     spec = {"type": "liquid", "name": "water", "liquid": dict(BOX, erd_point=[0.0, 0.0, -0.5])}
     path = tmp_path / "water.json"
     path.write_text(json.dumps(spec))
@@ -193,9 +195,10 @@ def test_the_worker_stores_a_liquid_jobs_files_as_matrices(tmp_path):
 
 def test_a_rerun_liquid_job_replaces_the_matrices_of_the_lost_run(tmp_path):
     """The worker stores a liquid job's matrices, then dies before its result is stored: the redelivered
-    run (worker.tasks.execute) drops those matrices and stores its own, so none are orphaned."""
+    run (jobs.execute.execute) drops those matrices and stores its own, so none are orphaned."""
     from jobs.store import Store
-    from worker.tasks import execute, store_cb_files
+    from jobs.execute import execute
+    from jobs.stored import store_cb_files
     st = Store(tmp_path / "data")
     spec = {"type": "liquid", "name": "water", "liquid": dict(BOX, mesh=4)}
     rec = st.create_job("alice", JobSpec.model_validate(spec).model_dump(mode="json"))
@@ -212,7 +215,7 @@ def test_a_rerun_liquid_job_replaces_the_matrices_of_the_lost_run(tmp_path):
 
 def test_a_liquid_job_past_the_storage_limit_fails_and_leaves_nothing(tmp_path):
     from jobs.store import Store
-    from worker.tasks import execute
+    from jobs.execute import execute
     st = Store(tmp_path / "data")
     rec = st.create_job("alice", JobSpec.model_validate(
         {"type": "liquid", "name": "water", "liquid": dict(BOX, mesh=4)}).model_dump(mode="json"))

@@ -17,7 +17,9 @@ from freefree.erd import rigid_body_vectors
 from freefree.errors import InputError
 from freefree.formats.matrices import write_dof_table
 from schemas.spec import JobSpec
-from worker.pipeline import finish_stored, local_resolver, run_job
+from jobs.inputs import local_resolver
+from jobs.runners import run_job
+from jobs.stored import finish_stored
 
 PROPS = dict(E=7e10, G=2.7e10, A=0.01, Iy=2e-4, Iz=3e-4, J=4e-4, mass_per_length=30.0)
 JOINT = 13

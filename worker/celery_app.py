@@ -3,7 +3,8 @@
 With ``FREEFREE_BROKER_URL`` unset the broker is Celery's ``filesystem://`` transport in folders under the
 data directory and the result backend is SQLite (``db+sqlite://``): one machine, no server. With
 ``FREEFREE_BROKER_URL=redis://...`` any number of ``freefree worker`` processes share the queue.
-Job records and results live in :mod:`jobs.store`, not in the result backend.
+Job records and results live in :mod:`jobs.store`, not in the result backend. This module is the one the
+API imports from worker/: it builds the app the messages go through (:func:`make_celery`, :func:`job_sender`).
 """
 from __future__ import annotations
 
@@ -11,9 +12,9 @@ from typing import Optional
 
 from celery import Celery
 
+from jobs.outbox import Enqueue
 from jobs.settings import Settings, get_settings
-
-TASK_NAME = "freefree.run_job"
+from worker.tasks import TASK_NAME, register
 
 
 def broker_config(settings: Settings) -> dict:
@@ -59,8 +60,19 @@ def make_celery(settings: Optional[Settings] = None) -> Celery:
         enable_utc=True,
     )
     app.freefree_settings = settings
-    import worker.tasks  # noqa: F401  (registers the task on this app)
-    worker.tasks.register(app)
+    register(app)
     return app
+
+
+def job_sender(app: Celery) -> Enqueue:
+    """The one way a job's message is sent (the API's submissions, the sweeper's requeues and resends):
+    ``send(job_id)``, retried briefly, raising when the broker cannot be reached."""
+    queue = app.freefree_settings.queue
+
+    def send(job_id: str) -> None:
+        app.send_task(TASK_NAME, args=[job_id], task_id=job_id, queue=queue, retry=True,
+                      retry_policy={"max_retries": 2, "interval_start": 0.2, "interval_step": 0.5,
+                                    "interval_max": 1.0})
+    return send
 
 

@@ -148,10 +148,10 @@ def test_nonsymmetric_modes_without_left_vectors_are_the_same_modes(paper_model)
     case = CaseSpec("f", ["dead", "follower_correction"], True)
     full = analyse_case(em, case, EigenSettings(n_modes=8, method="dense"))
     right = analyse_case(em, case, EigenSettings(n_modes=8, method="dense", left_vectors=False))
-    assert not right["symmetric"] and right["_solution"].left_vectors is None
-    assert full["_solution"].left_vectors is not None
-    np.testing.assert_allclose(right["_solution"].eigenvalues, full["_solution"].eigenvalues, rtol=1e-10, atol=1e-8)
-    va, vb = full["_solution"].vectors[:, 2:], right["_solution"].vectors[:, 2:]
+    assert not right["symmetric"] and right.solution.left_vectors is None
+    assert full.solution.left_vectors is not None
+    np.testing.assert_allclose(right.solution.eigenvalues, full.solution.eigenvalues, rtol=1e-10, atol=1e-8)
+    va, vb = full.solution.vectors[:, 2:], right.solution.vectors[:, 2:]
     mac = np.abs(np.einsum("ij,ij->j", va.conj(), vb)) ** 2 / (np.einsum("ij,ij->j", va.conj(), va).real
                                                               * np.einsum("ij,ij->j", vb.conj(), vb).real)
     np.testing.assert_allclose(mac, 1.0, atol=1e-9)

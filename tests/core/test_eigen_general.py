@@ -40,7 +40,7 @@ def relative_residuals(K, M, sol):
 def test_follower_beam_equals_the_dense_general_solve(method):
     em = follower_beam(150)                   # 302 DOF: shift-invert (sparse LU, or dense LU with "dense")
     r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method=method))
-    sol, K = r["_solution"], r["_stiffness"]
+    sol, K = r.solution, r.stiffness
     assert sol.solver["method"] == "shift-invert-general"
     assert sol.solver["backend"] == ("dense" if method == "dense" else available_backends()[0])
     ref = eigen._dense_general(K, em.M, 10)
@@ -67,7 +67,7 @@ def test_follower_beam_equals_the_dense_general_solve(method):
 def test_follower_solid_block_equals_the_dense_general_solve():
     em = follower_block()
     r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=14, method="lanczos"))
-    sol, K = r["_solution"], r["_stiffness"]
+    sol, K = r.solution, r.stiffness
     assert not r["symmetric"] and sol.solver["method"] == "shift-invert-general"
     ref = eigen._dense_general(K, em.M, 14)
     np.testing.assert_allclose(sol.eigenvalues[6:], ref.eigenvalues[6:], rtol=1e-8)

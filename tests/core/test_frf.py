@@ -32,7 +32,7 @@ def beam_case(compression=2000.0, control=True, prestress=("dead",)):
     K = em.stiffness(pre)[0]
     if control:
         K = K.with_rr(np.array(r["control"]["krr_after"]))
-    return em, b, K, r["_solution"]
+    return em, b, K, r.solution
 
 
 def hz_of(sol):
@@ -396,7 +396,7 @@ def test_nonsymmetric_modal_with_all_modes_equals_direct(damping):
     not the symmetric path's."""
     from freefree.analysis import FrfSettings, analyse_frf
     em, res = _follower_beam_case(n_modes=22)
-    assert not res["symmetric"] and res["_solution"].left_vectors is not None
+    assert not res["symmetric"] and res.solution.left_vectors is not None
     settings = dict(frequencies={"start": 5.0, "stop": 600.0, "count": 120}, excitation=[{"dof": [11, 2]}],
                     outputs=[{"name": "tip", "dof": [11, 2], "quantity": "acceleration"},
                              {"name": "mid", "dof": [6, 2], "quantity": "displacement"}], damping=damping)

@@ -248,7 +248,8 @@ def test_cli_converts_a_nastran_cb_model_that_a_job_then_assembles(tmp_path, cap
 
     from cli.main import main
     from schemas.spec import JobSpec
-    from worker.pipeline import local_resolver, run_job
+    from jobs.inputs import local_resolver
+    from jobs.runners import run_job
     entries = []
     for stem in ("outboard", "inboard"):
         assert main(["nastran-cb", path(stem + ".op4"), path(stem + ".asm"), path(stem + ".pch"),

@@ -10,7 +10,7 @@ import time
 
 from jobs import outbox
 from jobs.store import Store, ago, new_id, now, runner_dead
-from worker.tasks import execute, this_host
+from jobs.execute import execute, this_host
 
 
 def _bump(data_dir: str, url, jid: str, n: int) -> None:

@@ -36,7 +36,8 @@ def upload_spec(client, spec_path: Path, headers=None) -> dict:
 
 def local_result(spec_path: Path) -> dict:
     from schemas.spec import JobSpec
-    from worker.pipeline import local_resolver, run_job, to_json_ready
+    from jobs.inputs import local_resolver
+    from jobs.runners import run_job, to_json_ready
     spec = JobSpec.model_validate_json(spec_path.read_text())
     return to_json_ready(run_job(spec, local_resolver(spec_path.parent)))
 

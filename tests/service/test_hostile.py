@@ -146,7 +146,7 @@ def test_readyz_names_the_dependency_down_not_its_address(redis_env, tmp_path):
 
     from service.main import create_app
     from tests.service.conftest import free_port
-    from worker.settings import Settings
+    from jobs.settings import Settings
     port = free_port()
     app = create_app(Settings(_env_file=None, broker_url=f"redis://127.0.0.1:{port}/0", data_dir=tmp_path))
     with TestClient(app) as c:

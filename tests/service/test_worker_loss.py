@@ -85,7 +85,7 @@ def test_sigkilled_worker_job_finishes_on_second_worker(redis_env, database_url,
 
 def test_attempt_limit_fails_with_clear_error(tmp_path):
     from jobs.store import Store
-    from worker.tasks import execute
+    from jobs.execute import execute
     st = Store(tmp_path)
     rec = st.create_job("local", {"name": "x"})
     st.update_job(rec["id"], lambda r: r.update(attempts=3, status="running"))

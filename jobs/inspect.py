@@ -1,4 +1,4 @@
-"""Inspect a stored upload in a short-lived process: ``python -m worker.inspect PATH FORMAT [options]``.
+"""Inspect a stored upload in a short-lived process: ``python -m jobs.inspect PATH FORMAT [options]``.
 
 The API server never loads an uploaded matrix itself (a 4 GB matrix would take its memory with it): it
 runs this module as a subprocess, with a timeout, and reads one JSON document from its stdout::
@@ -169,7 +169,7 @@ def inspect_doc(path: Path, fmt: str, label: str, max_entries: int, out_prefix: 
             traceback.print_exc(file=sys.stderr)
             raise InputError(f"{label}: cannot read the file as {fmt} ({type(exc).__name__}: {exc})") from None
     except InputError as exc:
-        print(f"worker.inspect: {exc}", file=sys.stderr, flush=True)
+        print(f"jobs.inspect: {exc}", file=sys.stderr, flush=True)
         code = "too_large" if isinstance(exc, MatrixTooLarge) else "invalid_input"
         return {"error": {"code": code, "message": _public(str(exc), path, label)}}, EXIT_INPUT
     except MemoryError:
@@ -179,7 +179,7 @@ def inspect_doc(path: Path, fmt: str, label: str, max_entries: int, out_prefix: 
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m worker.inspect", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m jobs.inspect", description=__doc__.splitlines()[0])
     p.add_argument("path")
     p.add_argument("format", choices=FORMATS)
     p.add_argument("--label", help="the name the messages use (the uploaded file name)")
@@ -225,10 +225,10 @@ def _timeout(label: str, timeout: float) -> InspectFailed:
 
 
 # A forkserver with numpy, scipy and freefree's readers imported: each upload is inspected in a fresh
-# child forked from it (a few ms, instead of ~0.5 s of imports for ``python -m worker.inspect``). The
+# child forked from it (a few ms, instead of ~0.5 s of imports for ``python -m jobs.inspect``). The
 # forkserver is a separate process started with a clean interpreter, so neither it nor its children
 # count in the API server's memory.
-_PRELOAD = ["worker.inspect", "numpy", "scipy.sparse", "freefree.formats.matrices", "freefree.formats.op4"]
+_PRELOAD = ["jobs.inspect", "numpy", "scipy.sparse", "freefree.formats.matrices", "freefree.formats.op4"]
 _ctx = None
 
 
@@ -299,7 +299,7 @@ async def _run_exec(path: Path, fmt: str, label: str, max_entries: int, max_byte
                     timeout: float, out_prefix: Path) -> list[dict]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(_REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    cmd = [sys.executable, "-m", "worker.inspect", str(path), fmt, "--label", label,
+    cmd = [sys.executable, "-m", "jobs.inspect", str(path), fmt, "--label", label,
            "--max-entries", str(max_entries), "--out-prefix", str(out_prefix)]
     if max_bytes is not None:
         cmd += ["--max-bytes", str(max_bytes)]
@@ -330,7 +330,7 @@ async def run_inspect(path: Path, fmt: str, label: str, *, max_entries: int, tim
                       out_prefix: Optional[Path] = None, mode: str = "fork",
                       max_bytes: Optional[int] = None) -> list[dict]:
     """Inspect ``path`` in a short-lived child process (``mode`` "fork": forked from a preloaded
-    forkserver; "exec": ``python -m worker.inspect``); return its entries. Bad input raises InputError;
+    forkserver; "exec": ``python -m jobs.inspect``); return its entries. Bad input raises InputError;
     a file over the memory budget ``max_bytes``, a timeout or a crash raise :class:`InspectFailed` (413,
     422, 500); the child is killed on timeout or cancellation."""
     run = _run_forked if mode == "fork" else _run_exec

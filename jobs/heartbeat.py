@@ -13,7 +13,7 @@ so a lost worker's job still goes stale one beat later. A worker that hangs (rat
 alive until the task's hard time limit kills it.
 
 It beats through the plain database driver (:mod:`jobs.beat`), so that it starts in a fraction of a second.
-Run by :class:`worker.tasks.Heartbeat` in an isolated interpreter (``python -I``: no current directory or
+Run by :class:`jobs.execute.Heartbeat` in an isolated interpreter (``python -I``: no current directory or
 PYTHONPATH on sys.path, so nothing in the worker's folder can shadow a module), which reports "ready" on its
 standard output before the first beat; a store write that fails (a full disk, the database away) is logged
 and tried again at the next beat. The database URL comes in ``FREEFREE_DATABASE_URL``, not on the command line.
@@ -66,7 +66,7 @@ def main(argv: list[str]) -> int:
 
 
 # ``python -I -c LAUNCH PACKAGE_ROOT DATA_DIR JOB_ID SECONDS``
-LAUNCH = ("import sys; sys.path.insert(0, sys.argv[1]); from worker.heartbeat import main; "
+LAUNCH = ("import sys; sys.path.insert(0, sys.argv[1]); from jobs.heartbeat import main; "
           "raise SystemExit(main(sys.argv[2:]))")
 
 

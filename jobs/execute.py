@@ -1,0 +1,259 @@
+"""Running one delivered job or chunk message: the worker's side of the lifecycle, free of Celery.
+
+:func:`execute` takes a job (:func:`jobs.lifecycle.start`), runs it (:func:`jobs.runners.run_job`) with a
+heartbeat beside it, stores its result and records how it ended; a direct frequency response with
+``frf.chunks`` = n > 1 is sent as n chunk messages instead (:func:`execute_chunk`), and the last chunk to
+finish joins them. The Celery tasks of :mod:`worker.tasks` only call these two functions.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import select
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+from typing import Callable, Optional
+
+from pydantic import ValidationError
+
+from freefree.errors import InputError, SolverError
+from jobs import lifecycle
+from jobs.chunks import frf_chunks_of, join_chunks
+from jobs.inputs import store_resolver
+from jobs.lifecycle import StartAction
+from jobs.runners import run_job, to_json_ready
+from jobs.status import JobStatus
+from jobs.store import Store
+from jobs.stored import STORING_TYPES, finish_stored, store_cb_files
+from schemas.spec import JobSpec
+
+log = logging.getLogger("freefree.worker")
+
+DispatchChunk = Callable[[str, int, int], None]     # (job id, chunk, of n): send one chunk message
+
+
+class JobCancelled(Exception):
+    pass
+
+
+class TimeLimit(Exception):
+    """Raised into a running job when it passed its soft time limit (the worker maps its queue's own
+    exception to this one)."""
+
+
+def this_host() -> str:
+    return socket.gethostname()
+
+
+def this_runner() -> str:
+    """The process that runs a job or chunk here, as "host/pid" (a redelivery checks whether it died)."""
+    return f"{this_host()}/{os.getpid()}"
+
+
+class Heartbeat:
+    """Beat the job record every ``seconds`` from a child process (:mod:`jobs.heartbeat`: a thread would
+    stall with every GIL-holding LAPACK call) until :meth:`set` is called or this process dies. If the child
+    cannot be started, a thread beats instead, with a warning."""
+
+    START_TIMEOUT = 20.0
+
+    def __init__(self, store: Store, job_id: str, seconds: float):
+        from jobs.heartbeat import LAUNCH, READY, beat_once
+        self._thread_stop: Optional[threading.Event] = None
+        self._proc: Optional[subprocess.Popen] = None
+        package_root = str(Path(__file__).resolve().parents[1])
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-I", "-c", LAUNCH, package_root, str(store.root), job_id, repr(float(seconds))],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True, text=True,
+                env={**os.environ, "FREEFREE_DATABASE_URL": store.db.url})
+            ready, _, _ = select.select([self._proc.stdout], [], [], self.START_TIMEOUT)
+            line = self._proc.stdout.readline().strip() if ready else ""
+            if line != READY:
+                raise OSError(f"it did not start (said {line!r}, exit status {self._proc.poll()})")
+        except OSError as exc:
+            log.warning("job %s: heartbeat process not started (%s); beating from a thread", job_id, exc)
+            if self._proc is not None:
+                self._proc.kill()
+                self._proc.wait()
+            self._proc = None
+            self._thread_stop = threading.Event()
+
+            def beat(stop=self._thread_stop):
+                while not stop.wait(seconds):
+                    beat_once(store, job_id)
+            threading.Thread(target=beat, name=f"heartbeat-{job_id}", daemon=True).start()
+
+    def set(self) -> None:
+        """Stop beating (the job ended here)."""
+        if self._thread_stop is not None:
+            self._thread_stop.set()
+        if self._proc is not None:
+            self._proc.stdin.close()
+            try:
+                self._proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+            self._proc.stdout.close()
+
+
+
+def _progress(store: Store, job_id: str, report: bool):
+    """A progress callback: it raises JobCancelled once the job is no longer running; with ``report`` it
+    also records the stage (chunks of one job run side by side, so they only beat)."""
+    def progress(stage: str, fraction: float) -> None:
+        status = lifecycle.record_progress(store, job_id, stage if report else None, fraction)
+        if status != JobStatus.RUNNING.value:
+            raise JobCancelled()
+    return progress
+
+
+def _classified(fn: Callable[[], dict], job_id: str,
+                time_limits: tuple[type[BaseException], ...] = ()) -> tuple[Optional[dict], Optional[tuple[str, str]]]:
+    """(result, None) or (None, (error code, message)); JobCancelled passes through."""
+    try:
+        return fn(), None
+    except JobCancelled:
+        raise
+    except InputError as exc:
+        return None, ("invalid_input", str(exc))
+    except ValidationError as exc:
+        return None, ("invalid_input", f"spec: {exc.errors()[0]['msg']}")
+    except SolverError as exc:
+        return None, ("solver_error", str(exc))
+    except (TimeLimit, *time_limits):
+        return None, ("time_limit", "the job ran past its time limit")
+    except MemoryError:
+        return None, ("out_of_memory", "the worker ran out of memory")
+    except Exception as exc:  # noqa: BLE001 - a job must end with a record, not a traceback only
+        log.exception("job %s failed", job_id)
+        return None, ("internal_error", f"{type(exc).__name__}: {exc}")
+
+
+def _finish(store: Store, job_id: str, result: Optional[dict], error: Optional[tuple[str, str]]) -> str:
+    """Store the result and record success, or record the failure; the status the job ends in."""
+    if error is None:
+        try:
+            store.put_result(job_id, result)
+        except (OSError, ValueError, TypeError) as exc:     # disk full, a value JSON cannot hold
+            log.exception("job %s: result not stored", job_id)
+            error = ("internal_error", f"the result could not be stored ({type(exc).__name__}: {exc})")
+    if error is None:
+        return lifecycle.succeed(store, job_id)
+    return lifecycle.fail(store, job_id, *error)
+
+
+def _run(store: Store, rec: dict, spec: JobSpec, max_frequencies: int, max_stored_bytes: int = 0) -> dict:
+    """The job's result JSON; the matrices a reduce or liquid job writes become the owner's stored matrices
+    (a redelivered run first drops those its lost run stored)."""
+    resolve, progress = store_resolver(store, rec["owner"]), _progress(store, rec["id"], True)
+    if spec.type not in STORING_TYPES:
+        return to_json_ready(run_job(spec, resolve, progress, max_frequencies=max_frequencies))
+    work = store.uploads / f"{rec['id']}.out"
+    shutil.rmtree(work, ignore_errors=True)
+    store.drop_job_matrices(rec["owner"], rec["id"])
+    try:
+        result = run_job(spec, resolve, progress, output_dir=work)
+        refs = store_cb_files(store, rec["owner"], rec["id"], spec.name, result["files"], max_stored_bytes)
+        return to_json_ready(finish_stored(result, refs))
+    finally:                     # on failure or cancellation execute() drops what was stored
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: float,
+            max_frequencies: int = 10_000, dispatch_chunk: Optional[DispatchChunk] = None,
+            max_stored_bytes: int = 0, time_limits: tuple[type[BaseException], ...] = ()) -> str:
+    """Run one job; return its final (or current) status.
+
+    A direct FRF with ``frf.chunks`` = n > 1 and a ``dispatch_chunk`` is not run here: n chunk messages are
+    sent (:func:`execute_chunk`), and the last one to finish joins them into the result. ``time_limits``:
+    the exceptions that mean the job passed its soft time limit."""
+    started = lifecycle.start(store, job_id, runner=this_runner(), host=this_host(), max_attempts=max_attempts)
+    rec = started.record
+    if rec is None:
+        log.warning("job %s: no such job record; dropping the message", job_id)
+        return "unknown"
+    if started.action is StartAction.SKIP:
+        log.info("job %s: %s, not running it", job_id, rec["status"])
+        return rec["status"]
+    spec, error = _classified(lambda: JobSpec.model_validate(rec["spec"]), job_id)
+    if error is None and dispatch_chunk is not None and frf_chunks_of(spec) > 1:
+        return _dispatch_chunks(store, job_id, frf_chunks_of(spec), dispatch_chunk,
+                                resend_started=started.action is StartAction.RUN)
+    stop = Heartbeat(store, job_id, heartbeat_seconds)
+    status = JobStatus.CANCELLED.value
+    try:
+        if error is None:
+            result, error = _classified(lambda: _run(store, rec, spec, max_frequencies, max_stored_bytes), job_id,
+                                        time_limits)
+        status = _finish(store, job_id, None if error else result, error)
+        return status
+    except JobCancelled:
+        return status
+    finally:
+        stop.set()
+        if status != JobStatus.SUCCEEDED.value and spec is not None and spec.type in STORING_TYPES:
+            store.drop_job_matrices(rec["owner"], job_id)      # failed, cancelled or not stored
+
+
+def _dispatch_chunks(store: Store, job_id: str, n: int, dispatch_chunk: DispatchChunk,
+                     resend_started: bool = True) -> str:
+    """Send the chunks not done yet and leave the job running; when every chunk is done but the join was
+    lost with its worker, join here (see :func:`jobs.lifecycle.mark_chunks_sent`)."""
+    rec = lifecycle.mark_chunks_sent(store, job_id, n, resend_started)
+    if rec is None or rec["status"] != JobStatus.RUNNING.value:
+        return "unknown" if rec is None else rec["status"]
+    if len(rec["chunks"]["done"]) == n:
+        return _join(store, job_id, n)
+    for i in range(n):
+        if i not in rec["chunks"]["started"]:
+            dispatch_chunk(job_id, i, n)
+    return JobStatus.RUNNING.value
+
+
+def _join(store: Store, job_id: str, n: int) -> str:
+    result, error = _classified(lambda: join_chunks([store.get_partial(job_id, i) for i in range(n)]), job_id)
+    status = _finish(store, job_id, result, error)
+    store.drop_partials(job_id)
+    return status
+
+
+def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_seconds: float,
+                  max_frequencies: int = 10_000, time_limits: tuple[type[BaseException], ...] = ()) -> str:
+    """Solve chunk ``chunk`` of ``n`` of a job's direct FRF; the last chunk to finish joins the partial
+    results (:func:`jobs.chunks.join_chunks`) and stores the job's result. A redelivered chunk whose worker
+    died on this host runs again at once."""
+    claim = store.claim_chunk(job_id, chunk, this_runner(), this_host())
+    rec = claim.record
+    if not claim.run:
+        # done, started by a runner that may still be alive (a copy sent again while the first waited),
+        # or the job is no longer running
+        return "unknown" if rec is None else rec["status"]
+    if claim.retaken:
+        log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
+    stop = Heartbeat(store, job_id, heartbeat_seconds)
+    try:
+        spec = JobSpec.model_validate(rec["spec"])
+        part, error = _classified(lambda: to_json_ready(run_job(
+            spec, store_resolver(store, rec["owner"]), _progress(store, job_id, False),
+            max_frequencies=max_frequencies, frf_chunk=(chunk, n))), job_id, time_limits)
+        if error is not None:
+            store.drop_partials(job_id)
+            return _finish(store, job_id, None, error)
+        store.put_partial(job_id, chunk, part)
+        done = store.finish_chunk(job_id, chunk, n)
+        if not done.last:
+            if done.record["status"] == JobStatus.CANCELLED.value:
+                store.drop_partials(job_id)
+            return done.record["status"]
+        return _join(store, job_id, n)
+    except JobCancelled:
+        store.drop_partials(job_id)
+        return JobStatus.CANCELLED.value
+    finally:
+        stop.set()

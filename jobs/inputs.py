@@ -1,0 +1,76 @@
+"""A job's inputs: references resolved to files (by path for the CLI, by id in the store for the service)
+and read with freefree's own readers, each with its provenance (the reference and the file's sha256)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Optional
+
+from freefree.errors import InputError
+from freefree.formats.matrices import read_dof_table, read_matrix, sha256_file
+from jobs.access import owned_matrix
+from jobs.store import Store
+from schemas.spec import JobSpec, MatrixRef, split_reference_key
+
+
+@dataclass
+class ResolvedInput:
+    path: Path
+    format: Optional[str] = None       # None: from the file name
+    sha256: Optional[str] = None       # known already (uploads are hashed while streamed)
+
+
+Resolver = Callable[[str, MatrixRef], ResolvedInput]
+
+
+def local_resolver(base_dir: Path) -> Resolver:
+    """CLI references: ``{"path": ...}`` relative to the spec file's folder; ids are refused."""
+    def resolve(key: str, ref: MatrixRef) -> ResolvedInput:
+        if ref.path is None:
+            raise InputError(f"{key}: a matrix id ({ref.id!r}) can only be resolved by the service; "
+                             "the CLI needs {\"path\": ...}")
+        p = Path(ref.path)
+        return ResolvedInput(p if p.is_absolute() else base_dir / p)
+    return resolve
+
+
+def store_resolver(store: Store, owner: str) -> Resolver:
+    """Service references: ``{"id": ...}`` of a matrix the owner uploaded (or a job of theirs stored)."""
+    def resolve(key: str, ref: MatrixRef) -> ResolvedInput:
+        if ref.id is None:
+            raise InputError(f"{key}: the service resolves matrices by id; a path ({ref.path!r}) "
+                             "must be uploaded first")
+        meta = owned_matrix(store, ref.id, owner)
+        if meta is None:
+            raise InputError(f"{key}: no uploaded matrix with id {ref.id!r} (deleted?)")
+        return ResolvedInput(store.matrix_path(meta), meta["stored_format"], meta["sha256"])
+    return resolve
+
+
+def load_input(key: str, ref: MatrixRef, resolve: Resolver, inputs: dict) -> tuple[object, str]:
+    """(the matrix or DOF table that ``ref`` names, its label for messages); its provenance is added to
+    ``inputs`` under ``key``."""
+    r = resolve(key, ref)
+    label = f"{key} ({ref.id or ref.path})"
+    value = read_dof_table(r.path, label=label) if key.endswith(("dof_table", "dtm_dofs")) else \
+        read_matrix(r.path, r.format, label=label, name=ref.name)
+    inputs[key] = {"ref": ref.model_dump(exclude_none=True), "sha256": r.sha256 or sha256_file(r.path)}
+    return value, label
+
+
+def load_inputs(spec: JobSpec, resolve: Resolver) -> tuple[dict[str, dict], dict[str, object], dict[str, dict]]:
+    """Read every referenced input: the matrices per part ("model" or "substructures[<name>]"), the FRF
+    output matrices (OTMs) by output name, and each input's provenance (reference, sha256)."""
+    inputs: dict[str, dict] = {}
+    parts: dict[str, dict] = {}
+    otms: dict[str, object] = {}
+    for key, ref in spec.references().items():
+        value, label = load_input(key, ref, resolve, inputs)
+        head, rest = split_reference_key(key)
+        if head == "frf":                                    # outputs[<name>].otm
+            otms[rest[len("outputs["):-len("].otm")]] = value
+        else:
+            parts.setdefault(head, {})[rest] = value
+            parts[head].setdefault("_labels", {})[rest] = label
+    return parts, otms, inputs
+

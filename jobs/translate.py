@@ -1,0 +1,105 @@
+"""The job spec translated into the core's typed settings: the one place where the spec meets freefree.
+
+:func:`load_model` builds the analysis model (one model, or the assembled substructures) from the loaded
+inputs; :func:`erd_settings`, :func:`eigen_settings`, :func:`case_specs` and :func:`frf_settings` give the
+settings of :mod:`freefree.analysis`; :func:`substructure_input` those of :mod:`freefree.substructures`.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+from freefree import analysis
+from freefree.substructures import (ReduceSettings, SubstructureInput, assemble_system, interface_force_otm,
+                                    substructure_dof_otm)
+from jobs.inputs import Resolver, load_inputs
+from schemas.spec import JobSpec
+
+
+def _matrices_of(mats: dict) -> dict:
+    """Keyword arguments shared by Model and SubstructureInput from one part's loaded matrices."""
+    return {"dofs": mats["dof_table"], "M": mats["mass"], "K": mats["stiffness"],
+            "geometric_stiffness": {k[len("geometric_stiffness."):]: v for k, v in mats.items()
+                                    if k.startswith("geometric_stiffness.")},
+            "damping": mats.get("damping")}
+
+
+def substructure_input(sub, mats: dict) -> SubstructureInput:
+    r = sub.reduce
+    reduce = None if r is None else ReduceSettings(
+        boundary=[tuple(d) for d in r.boundary], n_modes=r.n_modes, cutoff_hz=r.cutoff_hz,
+        residual_dofs=[tuple(d) for d in r.residual_dofs], damping=r.damping,
+        output_dofs=None if r.output_dofs is None else [tuple(d) for d in r.output_dofs],
+        reference_point=r.reference_point)
+    kw = _matrices_of(mats)
+    if mats.get("follower_correction") is not None:        # travels (and is reduced) with the K^g
+        kw["geometric_stiffness"]["follower_correction"] = mats["follower_correction"]
+    return SubstructureInput(name=sub.name, **kw, form=sub.form, n_boundary=sub.n_boundary,
+                             fluid_set=[tuple(d) for d in sub.fluid_set] if sub.fluid_set else None,
+                             reduce=reduce, erd_stiffness=mats.get("erd_stiffness"),
+                             n_erd=len(sub.erd_components or []), dtm=mats.get("dtm"), dtm_dofs=mats.get("dtm_dofs"),
+                             modal_rigid=mats.get("modal_rigid"),
+                             fluid_blocks=(mats["fluid_block"], mats["structure_block"]) if mats.get("fluid_block")
+                             is not None else None)
+
+
+def load_model(spec: JobSpec, resolve: Resolver
+               ) -> tuple[analysis.Model, dict[str, object], dict[str, dict], Optional[dict]]:
+    """The analysis model of the spec (one model, or the assembled substructures), the FRF output matrices by
+    output name (an interface-force output: a function of the case's prestress list giving its OTM terms),
+    each input's provenance, and a summary per substructure (None for one model)."""
+    parts, otms, inputs = load_inputs(spec, resolve)
+    if spec.model is not None:
+        mats = parts["model"]
+        kw = _matrices_of(mats)
+        model = analysis.Model(
+            dofs=kw["dofs"], mass=kw["M"], stiffness=kw["K"], geometric_stiffness=kw["geometric_stiffness"],
+            follower_correction=mats.get("follower_correction"), erd_mass=mats.get("erd_mass"),
+            erd_stiffness=mats.get("erd_stiffness"), damping=kw["damping"],
+            fluid_set=[tuple(d) for d in spec.model.fluid_set] if spec.model.fluid_set else None,
+            labels=mats["_labels"])
+        return model, otms, inputs, None
+    system = assemble_system([substructure_input(s, parts[f"substructures[{s.name}]"]) for s in spec.substructures],
+                             backend=spec.eigen.backend)
+    for o in (spec.frf.outputs if spec.frf is not None else []):
+        if o.substructure_dof is not None:
+            otms[o.name] = substructure_dof_otm(system.assembly, o.substructure_dof.substructure,
+                                                system.model.dofs.size, o.substructure_dof.dof)
+        if o.interface_force is not None:
+            f = o.interface_force
+            otms[o.name] = (lambda prestress, f=f: interface_force_otm(
+                system.assembly, f.substructure, system.model.dofs.size, f.component, point=f.point,
+                prestress=prestress, viscous=spec.frf.damping.viscous))
+    return system.model, otms, inputs, system.summaries
+
+
+def frf_settings(spec: JobSpec, otms: dict, max_points: int,
+                 chunk: Optional[tuple[int, int]] = None) -> Optional[analysis.FrfSettings]:
+    if spec.frf is None:
+        return None
+    f = spec.frf
+    outputs = [{"name": o.name, "dof": None if o.dof is None else list(o.dof), "otm": otms.get(o.name),
+                "quantity": o.quantity, "unit": o.unit} for o in f.outputs]
+    return analysis.FrfSettings(
+        frequencies=f.frequencies.model_dump(exclude_none=True), excitation=[e.model_dump() for e in f.excitation],
+        outputs=outputs, damping=f.damping.model_dump(exclude_none=True), method=f.method,
+        residual_vectors=f.residual_vectors, max_points=max_points, backend=spec.eigen.backend, chunk=chunk)
+
+
+
+def erd_settings(spec: JobSpec) -> analysis.ErdSettings:
+    """The ERD point, the rigid components and the c-set of the spec."""
+    return analysis.ErdSettings(spec.erd.point, spec.erd.components, [tuple(d) for d in spec.erd.cset])
+
+
+def eigen_settings(spec: JobSpec, left_vectors: bool) -> analysis.EigenSettings:
+    """The eigen solve of every case; ``left_vectors`` when a modal FRF of a follower case needs them."""
+    e = spec.eigen
+    return analysis.EigenSettings(n_modes=e.n_modes, method=e.method, backend=e.backend, shift_hz=e.shift_hz,
+                                  rigid_tol_hz=e.rigid_tol_hz, tol=e.tol, shape_dofs=[tuple(d) for d in e.shape_dofs],
+                                  left_vectors=left_vectors)
+
+
+def case_specs(spec: JobSpec) -> list[analysis.CaseSpec]:
+    """The prestress cases of the spec (the default case list when it names none)."""
+    return [analysis.CaseSpec(c.name, c.prestress, bool(c.control), spec.control.method)
+            for c in spec.resolved_cases()]
