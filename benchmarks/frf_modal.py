@@ -16,7 +16,7 @@ interleaved.
 
 Direct problem: a free-free hexahedral block (benchmarks/models.py), ERD-transformed (6 ERD components,
 3-2-1 c-set), elastic K with structural damping g = 0.02, a unit force at a top corner, 20 outputs; one
-factorization per frequency (bordered Schur, see freefree/frf.py). ``--workers 2`` solves the grid split by
+factorization per frequency (bordered Schur, see freefree/frf/direct.py). ``--workers 2`` solves the grid split by
 frequency_chunks in two processes and checks the joined result is identical to the one-process run (every
 worker with the same ``--threads``: a threaded factorization rounds differently with another thread count).
 """

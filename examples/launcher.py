@@ -137,7 +137,7 @@ def main(svg_path: str = "examples/launcher_iface_force.svg", mesh: int = 3):
         print(f"  {fa:9.4f}  {fb:9.4f}  ({(fb / fa - 1) * 100:+6.2f} %)")
 
     if frf is None:
-        print("\nfreefree/frf.py is not available: stopping at the eigen tables")
+        print("\nfreefree.frf is not available: stopping at the eigen tables")
         return results, None
 
     # ---- frequency response of the payload interface lateral force ----
