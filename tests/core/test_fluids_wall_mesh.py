@@ -5,7 +5,7 @@ import pytest
 from freefree import fluids as F
 from freefree.dofsets import DofTable
 from freefree.errors import InputError
-from freefree.fluids import _wall_gravity_hessian
+from freefree.fluids.wall_mesh import _wall_gravity_hessian
 from freefree.quad import bilinear_shapes
 
 A, B, HEIGHT, FILL, RHO, G = 0.2, 0.3, 0.3, 0.2, 1000.0, 9.81
