@@ -211,13 +211,13 @@ def submit(spec_path: str, server: str, api_key: Optional[str], output: Optional
     import httpx
     from pydantic import ValidationError
 
-    from schemas.spec import JobSpec
+    from schemas.spec import parse_spec
     path = Path(spec_path)
     if not path.is_file():
         raise InputError(f"{path}: spec file not found")
     try:
         spec = json.loads(path.read_text())
-        refs = JobSpec.model_validate(spec).references()
+        refs = parse_spec(spec).references()
     except (ValueError, ValidationError) as exc:
         raise InputError(f"{path}: not a valid job spec ({str(exc).splitlines()[0]})") from None
     api_key = api_key or os.environ.get("FREEFREE_API_KEY") or None

@@ -11,17 +11,18 @@ from pydantic import ValidationError
 
 from cli.report import write_plots, write_result
 from freefree.errors import InputError, SolverError
+from schemas.spec import spec_error_location
 
 
 def _spec_error(exc: ValidationError) -> str:
     first = exc.errors()[0]
-    where = ".".join(str(p) for p in first["loc"]) or "spec"
+    where = ".".join(spec_error_location(first["loc"])) or "spec"
     more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
     return f"spec {where}: {first['msg']}{more}"
 
 
 def cmd_run(args) -> int:
-    from schemas.spec import JobSpec
+    from schemas.spec import parse_spec_json
     from jobs.inspect import safe_name
     from jobs.inputs import local_resolver
     from jobs.preflight import LocalCatalog, check_dofs
@@ -30,7 +31,7 @@ def cmd_run(args) -> int:
     if not spec_path.is_file():
         raise InputError(f"{spec_path}: spec file not found")
     try:
-        spec = JobSpec.model_validate_json(spec_path.read_text())
+        spec = parse_spec_json(spec_path.read_text())
     except ValidationError as exc:
         raise InputError(_spec_error(exc)) from None
     base = spec_path.resolve().parent

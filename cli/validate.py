@@ -14,7 +14,7 @@ from pathlib import Path
 from freefree.builders.beam2d import planar_beam
 from freefree.formats.matrices import write_dof_table, write_mtx
 from freefree.validation.semianalytic import beam_series
-from schemas.spec import JobSpec
+from schemas.spec import parse_spec_json
 from jobs.inputs import local_resolver
 from jobs.runners import run_job
 
@@ -72,7 +72,7 @@ class Row:
 
 def fe_rows(cset: str, workdir: Path) -> tuple[list[Row], dict]:
     spec_path = write_beam_example(workdir / cset, cset)
-    spec = JobSpec.model_validate_json(spec_path.read_text())
+    spec = parse_spec_json(spec_path.read_text())
     result = run_job(spec, local_resolver(spec_path.parent))
     rows = []
     for case in result["cases"]:

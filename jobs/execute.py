@@ -29,7 +29,7 @@ from jobs.runners import run_job, to_json_ready
 from jobs.status import JobStatus
 from jobs.store import Store
 from jobs.stored import STORING_TYPES, finish_stored, store_cb_files
-from schemas.spec import JobSpec
+from schemas.spec import JobSpec, parse_spec
 
 log = logging.getLogger("freefree.worker")
 
@@ -181,7 +181,7 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
     if started.action is StartAction.SKIP:
         log.info("job %s: %s, not running it", job_id, rec["status"])
         return rec["status"]
-    spec, error = _classified(lambda: JobSpec.model_validate(rec["spec"]), job_id)
+    spec, error = _classified(lambda: parse_spec(rec["spec"]), job_id)
     if error is None and dispatch_chunk is not None and frf_chunks_of(spec) > 1:
         return _dispatch_chunks(store, job_id, frf_chunks_of(spec), dispatch_chunk,
                                 resend_started=started.action is StartAction.RUN)
@@ -238,7 +238,7 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
     stop = Heartbeat(store, job_id, heartbeat_seconds)
     try:
-        spec = JobSpec.model_validate(rec["spec"])
+        spec = parse_spec(rec["spec"])
         part, error = _classified(lambda: to_json_ready(run_job(
             spec, store_resolver(store, rec["owner"]), _progress(store, job_id, False),
             max_frequencies=max_frequencies, frf_chunk=(chunk, n))), job_id, time_limits)

@@ -18,9 +18,9 @@ Two job types (``type``):
 """
 from __future__ import annotations
 
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, Any, ClassVar, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, TypeAdapter, field_validator, model_validator
 
 from freefree.dofsets import MAX_GRID_ID
 
@@ -417,92 +417,99 @@ class FrfSpec(Strict):
         return self
 
 
-class JobSpec(Strict):
-    type: Literal["analysis", "reduce", "liquid"] = "analysis"
+class _Job(Strict):
+    """What every job type has: a name. The fields a type does not take read as None on it (class
+    attributes), so code that looks at ``spec.frf`` or ``spec.model`` works on any job."""
+
     name: str = Field("job", max_length=200)
+    refused: ClassVar[tuple[str, ...]] = ()      # fields of the other job types, named in the error
+    refusal: ClassVar[str] = ""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _not_this_type(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            extra = [k for k in cls.refused if data.get(k) is not None]
+            if extra:
+                raise ValueError(cls.refusal.format(extra=extra))
+        return data
+
+
+def _unique(names: list[str], what: str) -> None:
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"{what} names must be unique; repeated: {dup}")
+
+
+class AnalysisJob(_Job):
+    """``type: analysis`` (the default): one ``model``, or ``substructures`` assembled into the system; then ERD,
+    control, modes and frequency response per case."""
+
+    type: Literal["analysis"] = "analysis"
     model: Optional[ModelSpec] = None
     substructures: Optional[list[SubstructureSpec]] = Field(None, min_length=1, max_length=100)
-    liquid: Optional[LiquidSpec] = Field(None, description="the liquid job's tank")
     erd: Optional[ErdSpec] = None
     control: ControlSpec = Field(default_factory=ControlSpec)
     eigen: EigenSpec = Field(default_factory=EigenSpec)
     cases: Optional[list[CaseSpec]] = Field(None, min_length=1, max_length=100)
     frf: Optional[FrfSpec] = Field(None, description="frequency response of every case")
+    liquid: ClassVar[None] = None
+    refused = ("liquid",)
+    refusal = "'liquid' belongs to a liquid job (type: liquid)"
 
     @model_validator(mode="after")
-    def _job_type(self):
-        if self.type == "liquid":
-            extra = [k for k in ("model", "substructures", "erd", "frf", "cases") if getattr(self, k) is not None]
-            if self.liquid is None or extra:
-                raise ValueError("a liquid job takes 'liquid' (the tank) only" + (f"; drop {extra}" if extra else ""))
-            return self
-        if self.liquid is not None:
-            raise ValueError("'liquid' belongs to a liquid job (type: liquid)")
+    def _parts(self):
         if (self.model is None) == (self.substructures is None):
             raise ValueError("give exactly one of model or substructures")
         if self.substructures:
-            names = [s.name for s in self.substructures]
-            dup = sorted({n for n in names if names.count(n) > 1})
-            if dup:
-                raise ValueError(f"substructure names must be unique; repeated: {dup}")
-        if self.type == "reduce":
-            if not self.substructures or len(self.substructures) != 1 or self.substructures[0].reduce is None:
-                raise ValueError("a reduce job takes exactly one substructure with a 'reduce' block")
-            extra = [k for k in ("erd", "frf", "cases") if getattr(self, k) is not None]
-            if extra:
-                raise ValueError(f"a reduce job only reduces and checks; drop {extra}")
-        elif self.erd is None:
+            _unique([s.name for s in self.substructures], "substructure")
+        if self.erd is None:
             raise ValueError("an analysis job needs erd (point, components, cset)")
-        else:
-            for sub in self.substructures or []:
-                if sub.erd_stiffness is None:
-                    continue
-                if any(abs(a - b) > 1e-12 * (1 + abs(b)) for a, b in zip(sub.erd_point, self.erd.point)) or \
-                        list(sub.erd_components) != list(self.erd.components):
-                    raise ValueError(f"substructure {sub.name!r}: its erd_stiffness was made for ERD point "
-                                     f"{list(sub.erd_point)} and components {sub.erd_components}, the job's erd is "
-                                     f"{list(self.erd.point)} / {self.erd.components}")
-        if self.frf is not None and not self.frf.damping.viscous:
+        for sub in self.substructures or []:
+            if sub.erd_stiffness is None:
+                continue
+            if any(abs(a - b) > 1e-12 * (1 + abs(b)) for a, b in zip(sub.erd_point, self.erd.point)) or \
+                    list(sub.erd_components) != list(self.erd.components):
+                raise ValueError(f"substructure {sub.name!r}: its erd_stiffness was made for ERD point "
+                                 f"{list(sub.erd_point)} and components {sub.erd_components}, the job's erd is "
+                                 f"{list(self.erd.point)} / {self.erd.components}")
+        return self
+
+    @model_validator(mode="after")
+    def _frf_outputs(self):
+        if self.frf is None:
+            return self
+        if not self.frf.damping.viscous:
             damped = [s.name for s in self.substructures or []
                       if s.damping is not None or (s.reduce is not None and s.reduce.damping is not None)]
             if damped:
                 raise ValueError(f"substructures {damped} bring their own damping, which the frequency response "
                                  "uses only with frf.damping.viscous: true (it then adds to frf.damping's modal or "
                                  "structural damping); set it, or drop the substructures' damping")
-        if self.frf is not None:
-            for o in self.frf.outputs:
-                if o.substructure_dof is not None:
-                    names = [s.name for s in self.substructures or []]
-                    if o.substructure_dof.substructure not in names:
-                        raise ValueError(f"frf.outputs[{o.name}].substructure_dof: no substructure named "
-                                         f"{o.substructure_dof.substructure!r} (have {sorted(names)})")
-                if o.interface_force is None:
-                    continue
-                subs = {s.name: s for s in self.substructures or []}
-                sub = subs.get(o.interface_force.substructure)
-                if sub is None:
-                    raise ValueError(f"frf.outputs[{o.name}].interface_force: no substructure named "
-                                     f"{o.interface_force.substructure!r} (have {sorted(subs)})")
-                if sub.form != "cb" and sub.reduce is None:
-                    raise ValueError(f"frf.outputs[{o.name}].interface_force: substructure {sub.name!r} is not a "
-                                     "CB model (give it a reduce block or form 'cb')")
+        subs = {s.name: s for s in self.substructures or []}
+        for o in self.frf.outputs:
+            if o.substructure_dof is not None and o.substructure_dof.substructure not in subs:
+                raise ValueError(f"frf.outputs[{o.name}].substructure_dof: no substructure named "
+                                 f"{o.substructure_dof.substructure!r} (have {sorted(subs)})")
+            if o.interface_force is None:
+                continue
+            sub = subs.get(o.interface_force.substructure)
+            if sub is None:
+                raise ValueError(f"frf.outputs[{o.name}].interface_force: no substructure named "
+                                 f"{o.interface_force.substructure!r} (have {sorted(subs)})")
+            if sub.form != "cb" and sub.reduce is None:
+                raise ValueError(f"frf.outputs[{o.name}].interface_force: substructure {sub.name!r} is not a "
+                                 "CB model (give it a reduce block or form 'cb')")
         return self
 
     @model_validator(mode="after")
     def _unique_case_names(self):
         if self.cases:
-            names = [c.name for c in self.cases]
-            dup = {n for n in names if names.count(n) > 1}
-            if dup:
-                raise ValueError(f"case names must be unique; repeated: {sorted(dup)}")
+            _unique([c.name for c in self.cases], "case")
         return self
 
     def references(self) -> dict[str, MatrixRef]:
         """Every input reference, keyed by where it sits in the spec (model.mass, frf.outputs[f].otm, ...)."""
-        if self.liquid is not None:
-            on = self.liquid.on_beam or self.liquid.on_wall_mesh
-            return {} if on is None else \
-                {f"liquid.{'on_beam' if self.liquid.on_beam else 'on_wall_mesh'}.dof_table": on.dof_table}
         if self.model is not None:
             refs = {f"model.{k}": v for k, v in self.model.references().items()}
         else:
@@ -512,6 +519,8 @@ class JobSpec(Strict):
         return refs
 
     def resolved_cases(self) -> list[CaseSpec]:
+        """The cases; without ``cases``, one case "default" with every supplied K^g (and K^cor) and the
+        top-level control setting."""
         if self.cases:
             return [c.model_copy(update={"control": self.control.enabled if c.control is None else c.control})
                     for c in self.cases]
@@ -524,3 +533,84 @@ class JobSpec(Strict):
             if any(s.follower_correction is not None for s in self.substructures):
                 prestress.append("follower_correction")
         return [CaseSpec(name="default", prestress=prestress, control=self.control.enabled)]
+
+
+class ReduceJob(_Job):
+    """``type: reduce``: one substructure with a ``reduce`` block, reduced to a CB model, checked and stored as
+    new matrices that later jobs reference with ``"form": "cb"``."""
+
+    type: Literal["reduce"]
+    substructures: list[SubstructureSpec] = Field(..., min_length=1, max_length=1)
+    eigen: EigenSpec = Field(default_factory=EigenSpec, description="its backend factorizes the reduction")
+    model: ClassVar[None] = None
+    erd: ClassVar[None] = None
+    frf: ClassVar[None] = None
+    cases: ClassVar[None] = None
+    liquid: ClassVar[None] = None
+    refused = ("erd", "frf", "cases", "model", "liquid")
+    refusal = "a reduce job only reduces and checks one substructure; drop {extra}"
+
+    @model_validator(mode="after")
+    def _one_reduction(self):
+        if self.substructures[0].reduce is None:
+            raise ValueError("a reduce job takes exactly one substructure with a 'reduce' block")
+        return self
+
+    def references(self) -> dict[str, MatrixRef]:
+        s = self.substructures[0]
+        return {f"substructures[{s.name}].{k}": v for k, v in s.references().items()}
+
+
+class LiquidJob(_Job):
+    """``type: liquid``: the fluid builder: the mass and stiffness of the liquid in a tank, stored as new
+    matrices with their DOF table and a ready ``substructures`` entry for a later job."""
+
+    type: Literal["liquid"]
+    liquid: LiquidSpec = Field(..., description="the liquid job's tank")
+    model: ClassVar[None] = None
+    substructures: ClassVar[None] = None
+    erd: ClassVar[None] = None
+    frf: ClassVar[None] = None
+    cases: ClassVar[None] = None
+    refused = ("model", "substructures", "erd", "frf", "cases")
+    refusal = "a liquid job takes 'liquid' (the tank) only; drop {extra}"
+
+    def references(self) -> dict[str, MatrixRef]:
+        on = self.liquid.on_beam or self.liquid.on_wall_mesh
+        return {} if on is None else \
+            {f"liquid.{'on_beam' if self.liquid.on_beam else 'on_wall_mesh'}.dof_table": on.dof_table}
+
+
+JOB_TYPES = {"analysis": AnalysisJob, "reduce": ReduceJob, "liquid": LiquidJob}
+
+
+def _job_type(value: Any) -> Any:
+    """The discriminator: ``type``, "analysis" when absent."""
+    found = value.get("type", "analysis") if isinstance(value, dict) else getattr(value, "type", None)
+    return found if isinstance(found, str) else None
+
+
+JobSpec = Annotated[Union[Annotated[AnalysisJob, Tag("analysis")], Annotated[ReduceJob, Tag("reduce")],
+                          Annotated[LiquidJob, Tag("liquid")]],
+                    Discriminator(_job_type, custom_error_type="invalid_job_type",
+                                  custom_error_message="type must be one of 'analysis', 'reduce', 'liquid'")]
+"""A job spec: one of the three job types, told apart by ``type`` (default "analysis")."""
+
+_ADAPTER: TypeAdapter = TypeAdapter(JobSpec)
+
+
+def parse_spec(data: Any) -> AnalysisJob | ReduceJob | LiquidJob:
+    """The job spec of a JSON-like object (raises pydantic's ValidationError)."""
+    return _ADAPTER.validate_python(data)
+
+
+def parse_spec_json(text: str | bytes) -> AnalysisJob | ReduceJob | LiquidJob:
+    """The job spec of a JSON document (raises pydantic's ValidationError)."""
+    return _ADAPTER.validate_json(text)
+
+
+def spec_error_location(loc: tuple) -> list[str]:
+    """A validation error's location without the job-type tag the union puts first (``analysis.model.mass``
+    -> ``model.mass``), as the spec's own fields."""
+    parts = [str(p) for p in loc]
+    return parts[1:] if parts and parts[0] in JOB_TYPES else parts

@@ -11,6 +11,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from freefree.errors import InputError
+from schemas.spec import spec_error_location
 
 log = logging.getLogger("freefree.service")
 
@@ -57,9 +58,14 @@ def allowed_methods(request: Request) -> str:
     return ", ".join(m for m in _METHODS if routed(m))
 
 
+def _where(err: dict) -> list[str]:
+    """An error's location: 'body' dropped, and in a job spec the job-type tag the union puts first."""
+    loc = [str(p) for p in err.get("loc", ())]
+    return ["body", *spec_error_location(tuple(loc[1:]))] if loc[:1] == ["body"] else loc
+
+
 def _loc(err: dict) -> str:
-    parts = [str(p) for p in err.get("loc", ()) if p not in ("body",)]
-    return ".".join(parts) or "request"
+    return ".".join(p for p in _where(err) if p != "body") or "request"
 
 
 def install(app: FastAPI) -> None:
@@ -76,7 +82,7 @@ def install(app: FastAPI) -> None:
         errors = exc.errors()
         first = errors[0] if errors else {"msg": "invalid request"}
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-        details = [{"loc": [str(p) for p in e.get("loc", ())], "msg": str(e.get("msg", ""))} for e in errors]
+        details = [{"loc": _where(e), "msg": str(e.get("msg", ""))} for e in errors]
         return JSONResponse(_body("invalid_request", f"{_loc(first)}: {first.get('msg')}{more}",
                                   details=details), status_code=422)
 

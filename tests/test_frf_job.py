@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from cli.main import main
 from cli.validate import write_beam_example
-from schemas.spec import JobSpec
+from schemas.spec import parse_spec_json
 from jobs.inputs import local_resolver
 from jobs.runners import run_job
 
@@ -30,7 +30,7 @@ def beam_spec(tmp_path, frf=None, n_modes=22):
 
 
 def run(path):
-    return run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(path.parent))
+    return run_job(parse_spec_json(path.read_text()), local_resolver(path.parent))
 
 
 def test_modal_with_all_modes_equals_direct_through_the_job(tmp_path):
@@ -135,7 +135,7 @@ def test_direct_frf_in_chunks_joins_to_the_single_run_exactly(tmp_path):
     from jobs.runners import to_json_ready
     frf = dict(FRF, method="direct", chunks=3)
     path, _ = beam_spec(tmp_path, frf, n_modes=8)
-    spec = JobSpec.model_validate_json(path.read_text())
+    spec = parse_spec_json(path.read_text())
     single = to_json_ready(run_job(spec, local_resolver(path.parent)))
     parts = [to_json_ready(run_job(spec, local_resolver(path.parent), frf_chunk=(i, 3))) for i in (2, 0, 1)]
     assert [len(p["cases"][0]["frf"]["frequency_hz"]) for p in parts] == [100, 100, 100]

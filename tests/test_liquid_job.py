@@ -13,7 +13,7 @@ from freefree.analysis import CaseSpec, EigenSettings, ErdSettings, analyse_case
 from freefree.builders.beam3d import beam3d
 from freefree.errors import InputError
 from freefree.formats.matrices import read_dof_table, write_dof_table
-from schemas.spec import JobSpec
+from schemas.spec import parse_spec, parse_spec_json
 from jobs.inputs import local_resolver
 from jobs.runners import run_job
 from jobs.stored import finish_stored
@@ -25,7 +25,7 @@ def run_stored(folder: Path, spec: dict, name: str) -> dict:
     """Run a liquid (or reduce) job in-process; files as paths relative to ``folder``."""
     path = folder / f"{name}.json"
     path.write_text(json.dumps(spec))
-    raw = run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(folder), output_dir=folder / name)
+    raw = run_job(parse_spec_json(path.read_text()), local_resolver(folder), output_dir=folder / name)
     return finish_stored(raw, {k: {"path": str(Path(p).relative_to(folder))} for k, p in raw["files"].items()})
 
 
@@ -79,7 +79,7 @@ def test_stored_liquid_assembled_as_a_substructure_equals_merge(tmp_path):
             "eigen": {"n_modes": 20, "method": "dense"}, "cases": cases}
     path = tmp_path / "tank.json"
     path.write_text(json.dumps(spec))
-    result = run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(tmp_path))
+    result = run_job(parse_spec_json(path.read_text()), local_resolver(tmp_path))
     em = prepare(fluids.merge(wall, [liquid]).to_model(), ErdSettings((0, 0, 0), (1, 2, 3, 4, 5, 6),
                                                                       [(1, c) for c in range(1, 7)]))
     for case, control in zip(result["cases"], (False, True)):
@@ -116,7 +116,7 @@ def test_liquid_on_a_beam_through_jobs_equals_merge_and_names_bad_parts(tmp_path
            "cases": [{"name": "controlled", "prestress": [], "control": True}]}
     path = tmp_path / "job.json"
     path.write_text(json.dumps(job))
-    result = run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(tmp_path))
+    result = run_job(parse_spec_json(path.read_text()), local_resolver(tmp_path))
     lq = fluids.beam_tank_liquid("cylinder", (1.0, 3.0), 2.0, 1140.0, 4.5 * G, beam.dofs, z_bottom=2.0)
     em = prepare(fluids.merge(beam, [lq]).to_model(), ErdSettings((0, 0, 0), (1, 2, 3, 4, 5, 6),
                                                                   [tuple(d) for d in erd["cset"]]))
@@ -127,15 +127,15 @@ def test_liquid_on_a_beam_through_jobs_equals_merge_and_names_bad_parts(tmp_path
     off = dict(liquid_spec, on_beam={"dof_table": entry["dof_table"], "z_bottom": 20.0})
     spec_path.write_text(json.dumps({"type": "liquid", "name": "off", "liquid": off}))
     with pytest.raises(InputError, match="liquid: beam_tank_liquid: the tank .* does not overlap the beam"):
-        run_job(JobSpec.model_validate_json(spec_path.read_text()), local_resolver(tmp_path), output_dir=tmp_path / "o")
+        run_job(parse_spec_json(spec_path.read_text()), local_resolver(tmp_path), output_dir=tmp_path / "o")
     with pytest.raises(ValueError, match="fill_height 4.0 is above the tank"):
-        JobSpec.model_validate({"type": "liquid", "liquid": dict(liquid_spec, fill_height=4.0)})
+        parse_spec({"type": "liquid", "liquid": dict(liquid_spec, fill_height=4.0)})
     with pytest.raises(ValueError, match="density"):
-        JobSpec.model_validate({"type": "liquid", "liquid": dict(liquid_spec, density=-1.0)})
+        parse_spec({"type": "liquid", "liquid": dict(liquid_spec, density=-1.0)})
     with pytest.raises(ValueError, match="exactly one coupling"):
-        JobSpec.model_validate({"type": "liquid", "liquid": {k: v for k, v in liquid_spec.items() if k != "on_beam"}})
+        parse_spec({"type": "liquid", "liquid": {k: v for k, v in liquid_spec.items() if k != "on_beam"}})
     with pytest.raises(ValueError, match="liquid job takes 'liquid'"):
-        JobSpec.model_validate({"type": "liquid", "liquid": liquid_spec, "erd": erd})
+        parse_spec({"type": "liquid", "liquid": liquid_spec, "erd": erd})
 
 
 def test_flexible_box_tank_through_jobs_equals_the_builder(tmp_path):
@@ -157,7 +157,7 @@ def test_flexible_box_tank_through_jobs_equals_the_builder(tmp_path):
     job = {"substructures": [walls, sub], "erd": erd, "eigen": {"n_modes": 30}, "cases": cases}
     path = tmp_path / "tank.json"
     path.write_text(json.dumps(job))
-    result = run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(tmp_path))
+    result = run_job(parse_spec_json(path.read_text()), local_resolver(tmp_path))
     em = prepare(tank.model, tank.erd)
     for case, control in zip(result["cases"], (False, True)):
         ref = analyse_case(em, CaseSpec(case["name"], [], control), EigenSettings(30))
@@ -170,9 +170,9 @@ def test_flexible_box_tank_through_jobs_equals_the_builder(tmp_path):
     # the ERD-form stiffness is tied to its ERD point
     job["erd"] = dict(erd, point=[0.0, 0.0, 0.1])
     with pytest.raises(ValueError, match="erd_stiffness was made for ERD point"):
-        JobSpec.model_validate(job)
+        parse_spec(job)
     with pytest.raises(ValueError, match="on_wall_mesh needs erd_point"):
-        JobSpec.model_validate({"type": "liquid", "liquid": {k: v for k, v in liquid.items() if k != "erd_point"}})
+        parse_spec({"type": "liquid", "liquid": {k: v for k, v in liquid.items() if k != "erd_point"}})
 
 
 def test_the_worker_stores_a_liquid_jobs_files_as_matrices(tmp_path):
@@ -183,7 +183,7 @@ def test_the_worker_stores_a_liquid_jobs_files_as_matrices(tmp_path):
     spec = {"type": "liquid", "name": "water", "liquid": dict(BOX, erd_point=[0.0, 0.0, -0.5])}
     path = tmp_path / "water.json"
     path.write_text(json.dumps(spec))
-    raw = run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(tmp_path), output_dir=tmp_path / "out")
+    raw = run_job(parse_spec_json(path.read_text()), local_resolver(tmp_path), output_dir=tmp_path / "out")
     store = Store(tmp_path / "data")
     refs = store_cb_files(store, "alice", "job_" + "0" * 32, "water", raw["files"])
     n = 6 + raw["liquid"]["n_fluid"]
@@ -201,10 +201,10 @@ def test_a_rerun_liquid_job_replaces_the_matrices_of_the_lost_run(tmp_path):
     from jobs.stored import store_cb_files
     st = Store(tmp_path / "data")
     spec = {"type": "liquid", "name": "water", "liquid": dict(BOX, mesh=4)}
-    rec = st.create_job("alice", JobSpec.model_validate(spec).model_dump(mode="json"))
+    rec = st.create_job("alice", parse_spec(spec).model_dump(mode="json"))
     path = tmp_path / "water.json"
     path.write_text(json.dumps(spec))
-    raw = run_job(JobSpec.model_validate(spec), local_resolver(tmp_path), output_dir=tmp_path / "lost")
+    raw = run_job(parse_spec(spec), local_resolver(tmp_path), output_dir=tmp_path / "lost")
     store_cb_files(st, "alice", rec["id"], "water", raw["files"])          # the lost run got this far
     assert sum(1 for _ in st.iter_matrices("alice")) == 3
     assert execute(st, rec["id"], max_attempts=3, heartbeat_seconds=60) == "succeeded"
@@ -217,7 +217,7 @@ def test_a_liquid_job_past_the_storage_limit_fails_and_leaves_nothing(tmp_path):
     from jobs.store import Store
     from jobs.execute import execute
     st = Store(tmp_path / "data")
-    rec = st.create_job("alice", JobSpec.model_validate(
+    rec = st.create_job("alice", parse_spec(
         {"type": "liquid", "name": "water", "liquid": dict(BOX, mesh=4)}).model_dump(mode="json"))
     assert execute(st, rec["id"], max_attempts=3, heartbeat_seconds=60, max_stored_bytes=1000) == "failed"
     job = st.get_job(rec["id"])
@@ -270,7 +270,7 @@ def test_a_liquid_reduced_by_craig_bampton_keeps_its_mode_types(tmp_path):
                                     "eigen": {"n_modes": n_modes, "method": "dense"},
                                     "cases": [{"name": "controlled", "control": True},
                                               {"name": "free", "control": False}]}))
-        result = run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(tmp_path))
+        result = run_job(parse_spec_json(path.read_text()), local_resolver(tmp_path))
         rigid_mass.append(result["rigid_body_mass"])
         uncontrolled.append(result["cases"][1]["modes"])
         return result["cases"][0]["modes"]
@@ -298,7 +298,7 @@ def test_a_liquid_reduced_by_craig_bampton_keeps_its_mode_types(tmp_path):
         assert np.all(slosh >= slosh_full * (1 - 1e-9))
     assert errors[1] < 0.3 * errors[0] and errors[0] < 5e-3, errors
     with pytest.raises(ValueError, match="uploaded CB model does not have"):
-        JobSpec.model_validate({"substructures": [entry, dict(lox, form="cb", n_boundary=len(wet))], "erd": erd})
+        parse_spec({"substructures": [entry, dict(lox, form="cb", n_boundary=len(wet))], "erd": erd})
 
 
 def test_a_flexible_tank_with_its_erd_form_term_reduced_by_craig_bampton_is_exact_with_all_modes(tmp_path):
@@ -323,7 +323,7 @@ def test_a_flexible_tank_with_its_erd_form_term_reduced_by_craig_bampton_is_exac
     def run(subs, name):
         path = tmp_path / f"{name}.json"
         path.write_text(json.dumps({"substructures": subs, "erd": erd, "eigen": {"n_modes": 30}, "cases": cases}))
-        return run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(tmp_path))
+        return run_job(parse_spec_json(path.read_text()), local_resolver(tmp_path))
 
     in_job = run([walls, dict(water, reduce=reduce)], "in_job")
     cb = run_stored(tmp_path, {"type": "reduce", "name": "water_cb",

@@ -16,7 +16,7 @@ from freefree.builders.launcher import generic_launcher
 from freefree.erd import rigid_body_vectors
 from freefree.errors import InputError
 from freefree.formats.matrices import write_dof_table
-from schemas.spec import JobSpec
+from schemas.spec import parse_spec, parse_spec_json
 from jobs.inputs import local_resolver
 from jobs.runners import run_job
 from jobs.stored import finish_stored
@@ -65,7 +65,7 @@ def beams(tmp_path_factory):
 def run_spec(folder, spec, name="job.json", **kw):
     path = folder / name
     path.write_text(json.dumps(spec))
-    return run_job(JobSpec.model_validate_json(path.read_text()), local_resolver(folder), **kw)
+    return run_job(parse_spec_json(path.read_text()), local_resolver(folder), **kw)
 
 
 def freqs(result, case=0):
@@ -203,7 +203,7 @@ def test_spec_refuses_inconsistent_substructure_parts():
     ]
     for body, msg in bad:
         with pytest.raises(ValueError, match=msg):
-            JobSpec.model_validate(body)
+            parse_spec(body)
 
 
 # ---- the launcher example -------------------------------------------------------------------------
@@ -211,7 +211,7 @@ def test_spec_refuses_inconsistent_substructure_parts():
 def launcher_job(tmp_path_factory):
     folder = tmp_path_factory.mktemp("launcher")
     paths = write_launcher_job(folder)
-    return folder, paths, run_job(JobSpec.model_validate_json(paths["analysis"].read_text()), local_resolver(folder))
+    return folder, paths, run_job(parse_spec_json(paths["analysis"].read_text()), local_resolver(folder))
 
 
 def test_launcher_job_equals_the_builders_assembled_model(launcher_job):
@@ -300,7 +300,7 @@ def test_per_mode_damping_of_a_reduced_substructure_is_carried_into_the_system(b
     B = np.load(raw["files"]["damping"])
     np.testing.assert_allclose(np.diag(B)[6:], 2 * np.array(zetas) * np.sqrt(np.diag(K)[6:]), rtol=1e-12)
     with pytest.raises(ValueError, match="damping ratios must be >= 0"):
-        JobSpec.model_validate({"type": "reduce", "substructures": [
+        parse_spec({"type": "reduce", "substructures": [
             dict(upper, reduce={"boundary": BOUNDARY, "n_modes": 5, "damping": [0.01, -0.02]})]})
 
 
@@ -319,7 +319,7 @@ def test_launcher_tank_pressure_is_a_self_equilibrated_follower_prestress(launch
     spec["eigen"] = {"n_modes": 220, "method": "dense"}
     p = folder / "prestress_modes.json"
     p.write_text(json.dumps(spec))
-    result = run_job(JobSpec.model_validate_json(p.read_text()), local_resolver(folder))
+    result = run_job(parse_spec_json(p.read_text()), local_resolver(folder))
     by = {c["name"]: c for c in result["cases"]}
     follower = by["K+Kg_follower+Kcor"]
     assert not follower["symmetric"] and follower["solver"]["method"].startswith("dense")
@@ -362,7 +362,7 @@ def test_viscous_damping_of_reduced_parts_is_used_and_balances_the_joint(beams):
     zu = np.array(ru["cases"][0]["frf"]["outputs"][1]["magnitude"])
     assert np.abs(np.abs(z[1]) - zu).max() > 1e-2 * zu.max()
     with pytest.raises(ValueError, match="frf.damping.viscous"):
-        JobSpec.model_validate(eigen_spec(subs, cases=CASES[:1], frf=dict(frf, damping={"modal": 0.01})))
+        parse_spec(eigen_spec(subs, cases=CASES[:1], frf=dict(frf, damping={"modal": 0.01})))
 
 
 def test_a_received_cb_model_with_its_dtm_recovers_inside(beams):

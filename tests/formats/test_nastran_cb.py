@@ -247,7 +247,7 @@ def test_cli_converts_a_nastran_cb_model_that_a_job_then_assembles(tmp_path, cap
     import json
 
     from cli.main import main
-    from schemas.spec import JobSpec
+    from schemas.spec import parse_spec_json
     from jobs.inputs import local_resolver
     from jobs.runners import run_job
     entries = []
@@ -265,7 +265,7 @@ def test_cli_converts_a_nastran_cb_model_that_a_job_then_assembles(tmp_path, cap
             "eigen": {"n_modes": int(expected.size), "method": "dense"}, "cases": [{"name": "free", "control": False}]}
     p = tmp_path / "system.json"
     p.write_text(json.dumps(spec))
-    result = run_job(JobSpec.model_validate_json(p.read_text()), local_resolver(tmp_path))
+    result = run_job(parse_spec_json(p.read_text()), local_resolver(tmp_path))
     f = np.array([m["frequency_hz"] for m in result["cases"][0]["modes"]])
     assert result["cases"][0]["max_rigid_frequency_hz"] < 1e-3
     np.testing.assert_allclose(f[6:], expected[6:], rtol=5e-6)

@@ -9,7 +9,7 @@ import pytest
 
 from cli.validate import write_beam_example
 from jobs.preflight import LocalCatalog, PreflightError, check_dofs, check_spec
-from schemas.spec import JobSpec
+from schemas.spec import parse_spec
 
 
 @pytest.fixture
@@ -21,7 +21,7 @@ def beam(tmp_path):
 def test_a_good_spec_passes_and_each_file_is_read_once(beam):
     path, body = beam
     catalog = LocalCatalog(path.parent)
-    check_spec(JobSpec.model_validate(body), catalog, max_frequencies=100)
+    check_spec(parse_spec(body), catalog, max_frequencies=100)
     assert {k[0].rsplit("/", 1)[-1] for k in catalog._seen} == {"dofs.csv", "M.mtx", "K.mtx", "KG.mtx"}
 
 
@@ -29,20 +29,20 @@ def test_a_dof_missing_from_the_table_is_named_with_its_place_in_the_spec(beam):
     path, body = beam
     body["eigen"]["shape_dofs"] = [[999, 3]]
     with pytest.raises(Exception) as err:
-        check_dofs(JobSpec.model_validate(body), LocalCatalog(path.parent))
+        check_dofs(parse_spec(body), LocalCatalog(path.parent))
     assert "eigen.shape_dofs" in str(err.value) and "999" in str(err.value)
 
 
 def test_sizes_kinds_and_the_frequency_limit(beam, tmp_path):
     path, body = beam
-    spec = JobSpec.model_validate({**body, "model": {**body["model"], "mass": body["model"]["dof_table"]}})
+    spec = parse_spec({**body, "model": {**body["model"], "mass": body["model"]["dof_table"]}})
     with pytest.raises(PreflightError, match=r"model.mass: .* is a DOF table, not a matrix"):
         check_spec(spec, LocalCatalog(path.parent), max_frequencies=100)
     frf = {"frequencies": {"start": 1.0, "stop": 10.0, "count": 500},
            "excitation": [{"dof": [2, 2], "amplitude": 1.0}], "outputs": [{"name": "a", "dof": [2, 2]}]}
     with pytest.raises(PreflightError, match=r"frf.frequencies: 500 points is more than the configured limit of 100"):
-        check_spec(JobSpec.model_validate({**body, "frf": frf}), LocalCatalog(path.parent), max_frequencies=100)
-    spec = JobSpec.model_validate({**body, "model": {**body["model"], "mass": {"id": "mat_" + "0" * 32}}})
+        check_spec(parse_spec({**body, "frf": frf}), LocalCatalog(path.parent), max_frequencies=100)
+    spec = parse_spec({**body, "model": {**body["model"], "mass": {"id": "mat_" + "0" * 32}}})
     with pytest.raises(PreflightError) as err:
         check_spec(spec, LocalCatalog(path.parent), max_frequencies=100)
     assert err.value.code == "id_reference"

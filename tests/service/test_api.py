@@ -35,10 +35,10 @@ def upload_spec(client, spec_path: Path, headers=None) -> dict:
 
 
 def local_result(spec_path: Path) -> dict:
-    from schemas.spec import JobSpec
+    from schemas.spec import parse_spec_json
     from jobs.inputs import local_resolver
     from jobs.runners import run_job, to_json_ready
-    spec = JobSpec.model_validate_json(spec_path.read_text())
+    spec = parse_spec_json(spec_path.read_text())
     return to_json_ready(run_job(spec, local_resolver(spec_path.parent)))
 
 

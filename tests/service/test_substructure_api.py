@@ -12,7 +12,7 @@ import pytest
 
 from cli.commands import _slot
 from cli.examples import write_launcher_job
-from schemas.spec import JobSpec
+from schemas.spec import parse_spec
 from tests.service.conftest import wait_job
 from tests.service.test_api import local_result, upload
 
@@ -23,7 +23,7 @@ def upload_refs(client, spec_path) -> dict:
     """Upload every file the CLI spec references; return the spec with ids."""
     spec = json.loads(spec_path.read_text())
     done = {}
-    for key in JobSpec.model_validate(spec).references():
+    for key in parse_spec(spec).references():
         holder, field = _slot(spec, key)
         path = spec_path.parent / holder[field]["path"]
         if path not in done:
