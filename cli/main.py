@@ -44,7 +44,8 @@ def cmd_run(args) -> int:
         result = to_json_ready(finish_stored(result, refs))
         print(f"matrices written to {out_dir}", file=sys.stderr)
     else:
-        result = to_json_ready(run_job(spec, local_resolver(base)))
+        shapes_dir = Path(args.shapes_dir or (Path(args.output).resolve().parent if args.output else base))
+        result = to_json_ready(run_job(spec, local_resolver(base), shapes_sink=file_shapes_sink(shapes_dir, spec.name)))
     write_result(result, args.output)
     if args.plots:
         for path in write_plots(result, args.plots):
@@ -53,6 +54,20 @@ def cmd_run(args) -> int:
 
 
 MANIFEST = "freefree-files.json"
+
+
+def file_shapes_sink(folder: Path, job_name: str):
+    """Mode-shape downloads (eigen.shapes) as files ``<job>.<case>.shapes.bin`` in ``folder``: the same bytes
+    the service serves at /v1/jobs/{id}/shapes."""
+    from jobs.inspect import safe_name
+
+    def put(index: int, case: str, blob: bytes) -> dict:
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"{safe_name(job_name)}.{safe_name(case)}.shapes.bin"
+        path.write_bytes(blob)
+        print(f"mode shapes of case {case!r} written to {path}", file=sys.stderr)
+        return {"file": str(path)}
+    return put
 
 
 def _run_into(folder: Path, run) -> dict:
@@ -183,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "name>.cb or .liquid); the result references them relative to the spec's folder")
     run.add_argument("-o", "--output", help="result JSON file (default: print to stdout)")
     run.add_argument("--plots", metavar="DIR", help="write an SVG plot of every FRF output (all cases) here")
+    run.add_argument("--shapes-dir", metavar="DIR", help="folder for the mode-shape files of eigen.shapes "
+                     "(default: the result file's folder, else the spec's)")
     run.set_defaults(func=cmd_run)
     ex = sub.add_parser("example", help="write an example's inputs and job specs into a folder")
     ex.add_argument("name", choices=["launcher", "beam"])

@@ -17,6 +17,7 @@ import sys
 import threading
 from pathlib import Path
 from typing import Callable, Optional
+from urllib.parse import quote
 
 from pydantic import ValidationError
 
@@ -148,12 +149,21 @@ def _finish(store: Store, job_id: str, result: Optional[dict], error: Optional[t
     return lifecycle.fail(store, job_id, *error)
 
 
+def shapes_sink(store: Store, job_id: str):
+    """Mode-shape downloads stored beside the job's result, served at ``/v1/jobs/{id}/shapes?case=NAME``."""
+    def put(index: int, case: str, blob: bytes) -> dict:
+        store.put_shapes(job_id, index, blob)
+        return {"download": f"/v1/jobs/{job_id}/shapes?case={quote(case)}"}
+    return put
+
+
 def _run(store: Store, rec: dict, spec: JobSpec, max_frequencies: int, max_stored_bytes: int = 0) -> dict:
     """The job's result JSON; the matrices a reduce or liquid job writes become the owner's stored matrices
     (a redelivered run first drops those its lost run stored)."""
     resolve, progress = store_resolver(store, rec["owner"]), _progress(store, rec["id"], True)
     if spec.type not in STORING_TYPES:
-        return to_json_ready(run_job(spec, resolve, progress, max_frequencies=max_frequencies))
+        return to_json_ready(run_job(spec, resolve, progress, max_frequencies=max_frequencies,
+                                     shapes_sink=shapes_sink(store, rec["id"])))
     work = store.uploads / f"{rec['id']}.out"
     shutil.rmtree(work, ignore_errors=True)
     store.drop_job_matrices(rec["owner"], rec["id"])
@@ -197,8 +207,10 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
         return status
     finally:
         stop.set()
-        if status != JobStatus.SUCCEEDED.value and spec is not None and spec.type in STORING_TYPES:
-            store.drop_job_matrices(rec["owner"], job_id)      # failed, cancelled or not stored
+        if status != JobStatus.SUCCEEDED.value:
+            store.drop_shapes(job_id)
+            if spec is not None and spec.type in STORING_TYPES:
+                store.drop_job_matrices(rec["owner"], job_id)      # failed, cancelled or not stored
 
 
 def _dispatch_chunks(store: Store, job_id: str, n: int, dispatch_chunk: DispatchChunk,
@@ -241,9 +253,11 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         spec = parse_spec(rec["spec"])
         part, error = _classified(lambda: to_json_ready(run_job(
             spec, store_resolver(store, rec["owner"]), _progress(store, job_id, False),
-            max_frequencies=max_frequencies, frf_chunk=(chunk, n))), job_id, time_limits)
+            max_frequencies=max_frequencies, frf_chunk=(chunk, n),
+            shapes_sink=shapes_sink(store, job_id) if chunk == 0 else None)), job_id, time_limits)
         if error is not None:
             store.drop_partials(job_id)
+            store.drop_shapes(job_id)
             return _finish(store, job_id, None, error)
         store.put_partial(job_id, chunk, part)
         done = store.finish_chunk(job_id, chunk, n)

@@ -22,6 +22,8 @@ from freefree import analysis, fluids, frf
 from freefree.errors import InputError
 from freefree.factor import pardiso_available
 from freefree.modelcheck import check_cb
+from freefree.shapes import encode as encode_shapes
+from freefree.shapes import mode_shapes
 from freefree.substructures import FLUID_BLOCK, STRUCTURE_BLOCK, reduced_cb, reduced_erd_form
 from jobs.inputs import Resolver, load_input, load_inputs
 from jobs.stored import cb_files
@@ -29,6 +31,9 @@ from jobs.translate import case_specs, eigen_settings, erd_settings, frf_setting
 from schemas.spec import JobSpec
 
 Progress = Callable[[str, float], None]
+# where a case's mode-shape download goes: (case index, case name, the file's bytes) -> its reference in the
+# result (the service: a stored file served at /v1/jobs/{id}/shapes; the CLI: a file beside the result)
+ShapesSink = Callable[[int, str, bytes], dict]
 DEFAULT_MAX_FREQUENCIES = frf.DEFAULT_MAX_POINTS
 
 
@@ -45,8 +50,9 @@ def _versions() -> dict[str, Optional[str]]:
 
 def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = None,
             max_frequencies: int = DEFAULT_MAX_FREQUENCIES, frf_chunk: Optional[tuple[int, int]] = None,
-            output_dir: Optional[Path] = None) -> dict:
-    """Run the spec; the result JSON. An analysis job: every case (modes, control, frequency response);
+            output_dir: Optional[Path] = None, shapes_sink: Optional[ShapesSink] = None) -> dict:
+    """Run the spec; the result JSON. An analysis job: every case (modes, control, frequency response;
+    with ``eigen.shapes`` and a ``shapes_sink``, the mode shapes at every grid, :func:`case_shapes`);
     a reduce job (:func:`run_reduction`): the CB model's matrices written to ``output_dir``; a liquid job
     (:func:`run_liquid`): the liquid's matrices written there.
 
@@ -69,6 +75,9 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
     for i, case in enumerate(cases):
         report(f"case {case.name}: control and eigen solve", 0.1 + 0.85 * i / len(cases))
         res = analysis.analyse_case(erd_model, case, eigen)
+        if spec.eigen.shapes is not None and shapes_sink is not None:
+            blob, summary = case_shapes(erd_model, res, spec.eigen.shapes.modes, spec.eigen.shapes.max_grids)
+            res.report["shapes"] = {**summary, **shapes_sink(i, case.name, blob)}
         if response is not None:
             report(f"case {case.name}: frequency response", 0.1 + 0.85 * (i + 0.5) / len(cases))
             res.report["frf"] = analysis.analyse_frf(erd_model, res, response)
@@ -87,6 +96,20 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
         **({"partial": {"chunk": frf_chunk[0], "of": frf_chunk[1]}} if frf_chunk is not None else {}),
         "provenance": _provenance(spec, inputs, t0),
     }
+
+
+def case_shapes(erd_model: analysis.ErdModel, case: analysis.CaseResult, n_modes: int,
+                max_grids: int) -> tuple[bytes, dict]:
+    """The mode-shape download of one case (:mod:`freefree.shapes`: the header names the case, its grids
+    and coordinates, the free surface, and each mode's number, frequency, eigenvalue, type and fluid energy
+    fraction) and its summary for the result (modes, grids, decimated, bytes)."""
+    shapes = mode_shapes(case.solution.vectors, erd_model.X, erd_model.m_rows, erd_model.model.dofs, n_modes,
+                         max_grids=max_grids, fluid_set=erd_model.model.fluid_set)
+    keys = ("mode", "frequency_hz", "eigenvalue", "type", "unstable", "fluid_energy_fraction")
+    modes = [{k: m.get(k) for k in keys} for m in case.modes[:shapes.values.shape[0]]]
+    blob = encode_shapes(to_json_ready({"case": case["name"], "modes": modes, **shapes.header()}), shapes.values)
+    return blob, {"modes": len(modes), "grids": int(shapes.grids.size), "n_grids_model": shapes.n_grids_model,
+                  "decimated": bool(shapes.grids.size < shapes.n_grids_model), "bytes": len(blob)}
 
 
 def _provenance(spec: JobSpec, inputs: dict, t0: float) -> dict:

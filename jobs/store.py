@@ -5,6 +5,7 @@ Layout under the data directory::
     freefree.sqlite               the records (default; FREEFREE_DATABASE_URL may name PostgreSQL instead)
     matrices/<id>/<name>.<ext>    a matrix (the upload itself, or one matrix extracted from an OP4 file)
     results/<id>.json             result JSON of a succeeded job (and the partial results of FRF chunks)
+    results/<id>.shapes<i>.bin    the mode-shape download of its case i (eigen.shapes)
     uploads/                      partial uploads (same file system, so finished ones move by rename)
 
 A job record reads as a dict (the keys of the former JSON record, plus ``chunks`` and ``runner``). Every
@@ -573,6 +574,20 @@ class Store:
 
     def drop_partials(self, jid: str) -> None:
         for p in self.results.glob(f"{jid}.chunk*.json"):
+            p.unlink(missing_ok=True)
+
+    def put_shapes(self, jid: str, case_index: int, blob: bytes) -> None:
+        """The mode-shape download of case ``case_index`` of a job (:mod:`freefree.shapes`)."""
+        atomic_write_bytes(self.results / f"{jid}.shapes{int(case_index)}.bin", blob)
+
+    def shapes_path(self, jid: str, case_index: int) -> Optional[Path]:
+        if not valid_id(jid, "job"):
+            return None
+        p = self.results / f"{jid}.shapes{int(case_index)}.bin"
+        return p if p.is_file() else None
+
+    def drop_shapes(self, jid: str) -> None:
+        for p in self.results.glob(f"{jid}.shapes*.bin"):
             p.unlink(missing_ok=True)
 
     def result_path(self, jid: str) -> Optional[Path]:

@@ -283,6 +283,13 @@ class ControlSpec(Strict):
     method: Literal["force", "strain_energy"] = "force"
 
 
+class ShapesSpec(Strict):
+    """Absolute mode shapes xbar = T q of the first ``modes`` modes of every case at every grid (at most
+    ``max_grids``, chosen evenly over the model), stored beside the result as a binary download."""
+    modes: int = Field(10, ge=1, le=5000, description="the first k modes (at most eigen.n_modes)")
+    max_grids: int = Field(20_000, ge=1, le=1_000_000, description="decimated to this many grids, spread evenly")
+
+
 class EigenSpec(Strict):
     n_modes: int = Field(10, ge=1, le=5000)
     method: Literal["auto", "dense", "lanczos"] = "auto"
@@ -293,6 +300,8 @@ class EigenSpec(Strict):
                        "solver (0: its default, 1e-12)")
     shape_dofs: list[DofRef] = Field(default_factory=list,
                                      description="absolute mode shapes xbar = T q at these DOF")
+    shapes: Optional[ShapesSpec] = Field(None, description="mode shapes at every grid, as a download "
+                                         "(GET /v1/jobs/{id}/shapes?case=NAME)")
 
 
 class CaseSpec(Strict):

@@ -307,6 +307,29 @@ def frf_svg(job_id: str, output: str, request: Request, who: str = Depends(princ
                     media_type="image/svg+xml")
 
 
+@router.get("/{job_id}/shapes", responses={**ERRORS, 200: {"content": {"application/octet-stream": {}}, "description":
+            "the case's mode shapes at every grid (freefree.shapes): 'FFSHAPE1', a little-endian uint32 header "
+            "length, the JSON header (case, modes, grids, xyz, components, free_surface, shape), padding to 8 "
+            "bytes, then float32 values[mode, grid, component] in C order"}},
+            summary="A case's mode shapes (eigen.shapes in the spec) as one compact binary download")
+def get_shapes(job_id: str, request: Request, case: Optional[str] = Query(None, max_length=200, description=
+               "the case's name (may be left out when the job has one case)"),
+               who: str = Depends(principal), st: Store = Depends(store)):
+    cases = [c.get("name") for c in json.loads(_result_path(request, st, job_id, who).read_text()).get("cases", [])]
+    if case is None and len(cases) != 1:
+        raise ApiError(422, "case_required", f"job {job_id} has {len(cases)} cases; name one with ?case= "
+                       f"(cases: {cases})")
+    name = cases[0] if case is None else case
+    if name not in cases:
+        raise ApiError(404, "not_found", f"job {job_id} has no case {name!r}; cases: {cases}")
+    path = st.shapes_path(job_id, cases.index(name))
+    if path is None:
+        raise ApiError(404, "not_found", f"job {job_id} computed no mode shapes (ask for them with eigen.shapes "
+                       "in the spec)")
+    safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", f"{job_id}_{name}")[:150]
+    return FileResponse(path, media_type="application/octet-stream", filename=f"{safe}.shapes.bin")
+
+
 @router.post("/{job_id}/cancel", response_model=JobStatus, responses=ERRORS)
 def cancel_job(job_id: str, who: str = Depends(principal), st: Store = Depends(store)):
     _owned(st, job_id, who)
