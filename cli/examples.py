@@ -19,6 +19,7 @@ from pathlib import Path
 import scipy.sparse as sp
 
 from freefree.builders.launcher import generic_launcher
+from freefree.formats.drawing import Drawing, write_drawing
 from freefree.formats.matrices import write_dof_table
 from jobs.stored import substructure_entry
 
@@ -34,12 +35,16 @@ def _save_npz(path: Path, A) -> dict:
     return {"path": f"{path.parent.name}/{path.name}"}
 
 
-def _substructure_files(folder: Path, sub) -> dict:
-    """Write a :class:`freefree.substructures.SubstructureInput`'s matrices; its ``substructures`` entry."""
+def _substructure_files(folder: Path, sub, drawing: Drawing | None = None) -> dict:
+    """Write a :class:`freefree.substructures.SubstructureInput`'s matrices (and its drawing); its
+    ``substructures`` entry."""
     folder.mkdir(parents=True, exist_ok=True)
     write_dof_table(folder / "dof_table.csv", sub.dofs)
     refs = {"dof_table": {"path": f"{folder.name}/dof_table.csv"}, "mass": _save_npz(folder / "mass.npz", sub.M),
             "stiffness": _save_npz(folder / "stiffness.npz", sub.K)}
+    if drawing is not None:
+        write_drawing(folder / "drawing.csv", drawing)
+        refs["drawing"] = {"path": f"{folder.name}/drawing.csv"}
     for k, A in sub.geometric_stiffness.items():
         key = k if k == "follower_correction" else f"geometric_stiffness.{k}"
         refs[key] = _save_npz(folder / ("kcor.npz" if k == "follower_correction" else f"kg_{k}.npz"), A)
@@ -59,7 +64,9 @@ def write_launcher_job(folder: Path, fluid_mesh: int = 3) -> dict[str, Path]:
     folder.mkdir(parents=True, exist_ok=True)
     L = generic_launcher(fluid_mesh=fluid_mesh)
     vehicle, payload = L.substructure_inputs()
-    subs = [_substructure_files(folder / "vehicle", vehicle), _substructure_files(folder / "payload", payload)]
+    drawings = L.drawings()
+    subs = [_substructure_files(folder / "vehicle", vehicle, drawings["vehicle"]),
+            _substructure_files(folder / "payload", payload, drawings["payload"])]
     # the analyses damp every system mode by 1 % (frf.damping.modal); the payload's own CB modal damping (in
     # the reduce job's stored model) would be used only with frf.damping.viscous
     undamped_payload = dict(subs[1], reduce={k: v for k, v in subs[1]["reduce"].items() if k != "damping"})

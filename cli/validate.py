@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from freefree.builders.beam2d import planar_beam
+from freefree.formats.drawing import write_drawing
 from freefree.formats.matrices import write_dof_table, write_mtx
 from freefree.validation.semianalytic import beam_series
 from schemas.spec import parse_spec_json
@@ -43,6 +44,7 @@ def write_beam_example(folder: Path, cset: str = "ends", name: str = "beam bench
     write_mtx(data / "M.mtx", beam.mass)
     write_mtx(data / "K.mtx", beam.stiffness)
     write_mtx(data / "KG.mtx", beam.geometric_stiffness["dead"])
+    write_drawing(data / "drawing.csv", beam.drawing)        # for viewers: "model": {"drawing": {"path": ...}}
     spec = {
         "name": name,
         "model": {"dof_table": {"path": "beam/dofs.csv"}, "mass": {"path": "beam/M.mtx"},

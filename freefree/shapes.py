@@ -61,6 +61,16 @@ class ShapeSet:
     surface_xyz: np.ndarray
     surface_heights: np.ndarray
 
+    def edges(self, grid_pairs: np.ndarray) -> list[list[int]]:
+        """The pairs of ``grid_pairs`` (grid ids, k x 2) whose two grids are both here, as index pairs into
+        ``grids`` (what a viewer draws as lines)."""
+        if grid_pairs.size == 0:
+            return []
+        pos = np.searchsorted(self.grids, grid_pairs)
+        pos = np.minimum(pos, self.grids.size - 1)
+        here = (self.grids[pos] == grid_pairs).all(axis=1)
+        return pos[here].tolist()
+
     def header(self) -> dict:
         """The JSON header of the download (without the modes' table, which the caller adds)."""
         return {"grids": self.grids.tolist(), "xyz": self.xyz.tolist(), "components": list(self.components),

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from freefree.errors import InputError
+from freefree.formats.drawing import read_drawing
 from freefree.formats.matrices import read_dof_table, read_matrix, sha256_file
 from jobs.access import owned_matrix
 from jobs.store import Store
@@ -52,8 +53,12 @@ def load_input(key: str, ref: MatrixRef, resolve: Resolver, inputs: dict) -> tup
     ``inputs`` under ``key``."""
     r = resolve(key, ref)
     label = f"{key} ({ref.id or ref.path})"
-    value = read_dof_table(r.path, label=label) if key.endswith(("dof_table", "dtm_dofs")) else \
-        read_matrix(r.path, r.format, label=label, name=ref.name)
+    if key.endswith(("dof_table", "dtm_dofs")):
+        value = read_dof_table(r.path, label=label)
+    elif key.endswith(".drawing"):
+        value = read_drawing(r.path, label=label)
+    else:
+        value = read_matrix(r.path, r.format, label=label, name=ref.name)
     inputs[key] = {"ref": ref.model_dump(exclude_none=True), "sha256": r.sha256 or sha256_file(r.path)}
     return value, label
 

@@ -4,7 +4,7 @@ The API server never loads an uploaded matrix itself (a 4 GB matrix would take i
 runs this module as a subprocess, with a timeout, and reads one JSON document from its stdout::
 
     {"matrices": [{"name", "format", "stored_format", "kind", "shape", "nnz", "dtype", "symmetric",
-                   "sparse", "op4_name"?, "n_dof"?, "source"}]}          exit status 0
+                   "sparse", "op4_name"?, "n_dof"?, "n_elements"?, "source"}]}   exit status 0
     {"error": {"code": "invalid_input" | "too_large", "message": "..."}} exit status 2 (also on stderr)
 
 ``source`` is the file to store: the upload itself, or for OP4 files one ``<out-prefix>.<i>.npy`` (dense)
@@ -119,8 +119,14 @@ def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix:
     import numpy as np
     import scipy.sparse as sp
 
+    from freefree.formats.drawing import csv_kind, read_drawing
     from freefree.formats.matrices import read_dof_table, read_matrices
     base = safe_name(label)
+    if fmt == "csv" and csv_kind(path.open("rb").read(4096)) == "drawing":
+        n = int(read_drawing(path, label=label).elements.shape[0])
+        return [{"name": base, "format": "csv", "stored_format": "csv", "kind": "drawing", "shape": [n, 4],
+                 "n_elements": n, "nnz": None, "dtype": None, "symmetric": None, "sparse": False,
+                 "source": str(path)}]
     if fmt == "csv":
         dofs = read_dof_table(path, label=label)
         n = int(dofs.size)

@@ -15,10 +15,14 @@ from typing import Optional, Protocol
 
 from freefree.dofsets import DofTable, describe_dof
 from freefree.errors import InputError
+from freefree.formats.drawing import read_drawing
 from freefree.formats.matrices import read_dof_table, read_matrix
 from jobs.access import owned_matrix
 from jobs.store import Store
 from schemas.spec import JobSpec, MatrixRef, split_reference_key
+
+
+KIND_NAMES = {"matrix": "matrix", "dof_table": "DOF table", "drawing": "drawing"}
 
 
 class PreflightError(InputError):
@@ -32,7 +36,7 @@ class PreflightError(InputError):
 @dataclass(frozen=True)
 class InputInfo:
     """What pre-flight needs to know of one referenced input."""
-    kind: str                               # "matrix" | "dof_table"
+    kind: str                               # "matrix" | "dof_table" | "drawing"
     shape: tuple[int, int] = (0, 0)         # a matrix's
     n_dof: int = 0                          # a DOF table's rows
     names: tuple[str, ...] = ()             # the names it answers to (an OP4 matrix: its name)
@@ -65,6 +69,8 @@ class StoreCatalog:
         names = tuple(str(n) for n in (meta.get("name"), meta.get("op4_name")) if n)
         if meta.get("kind") == "dof_table":
             return InputInfo("dof_table", n_dof=int(meta["n_dof"]), names=names)
+        if meta.get("kind") == "drawing":
+            return InputInfo("drawing", names=names)
         return InputInfo("matrix", shape=tuple(meta["shape"]), names=names)
 
     def dof_table(self, where: str, ref: MatrixRef) -> DofTable:
@@ -91,6 +97,9 @@ class LocalCatalog:
         if key not in self._seen:
             if where.endswith((".dof_table", ".dtm_dofs")):
                 self._seen[key] = InputInfo("dof_table", n_dof=self.dof_table(where, ref).size)
+            elif where.endswith(".drawing"):
+                read_drawing(self._path(where, ref), label=f"{where} ({ref.path})")
+                self._seen[key] = InputInfo("drawing")
             else:
                 A = read_matrix(self._path(where, ref), label=f"{where} ({ref.path})", name=ref.name)
                 self._seen[key] = InputInfo("matrix", shape=tuple(int(s) for s in A.shape),
@@ -114,14 +123,20 @@ def check_spec(spec: JobSpec, catalog: Catalog, max_frequencies: int) -> None:
         if ref.name is not None and info.names and ref.name.lower() not in [n.lower() for n in info.names]:
             raise PreflightError(f"{where}: matrix {ref.id!r} is named {info.names[0]!r}, not {ref.name!r} (each "
                                  "matrix of an OP4 file has its own id)")
+        if where.endswith(".drawing"):
+            if info.kind != "drawing":
+                raise PreflightError(f"{where}: {ref.id or ref.path!r} is a {KIND_NAMES[info.kind]}, not a "
+                                     "CSV drawing (g1,g2,g3,g4)")
+            continue
         if where.endswith((".dof_table", ".dtm_dofs")):
             if info.kind != "dof_table":
-                raise PreflightError(f"{where}: {ref.id or ref.path!r} is a matrix, not a CSV DOF table")
+                raise PreflightError(f"{where}: {ref.id or ref.path!r} is a {KIND_NAMES[info.kind]}, not a CSV "
+                                     "DOF table")
             if where.endswith(".dof_table"):
                 n_dof[split_reference_key(where)[0]] = info.n_dof
         else:
             if info.kind != "matrix":
-                raise PreflightError(f"{where}: {ref.id or ref.path!r} is a DOF table, not a matrix")
+                raise PreflightError(f"{where}: {ref.id or ref.path!r} is a {KIND_NAMES[info.kind]}, not a matrix")
             shapes[where] = info.shape
     check_dofs(spec, catalog)
     _check_shapes(shapes, n_dof)

@@ -21,6 +21,7 @@ import scipy.sparse as sp
 from freefree import analysis, fluids, frf
 from freefree.errors import InputError
 from freefree.factor import pardiso_available
+from freefree.formats.drawing import Drawing
 from freefree.modelcheck import check_cb
 from freefree.shapes import encode as encode_shapes
 from freefree.shapes import mode_shapes
@@ -65,8 +66,9 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
     if spec.type == "liquid":
         return run_liquid(spec, resolve, output_dir, report=report)
     report("loading inputs", 0.0)
-    model, otms, inputs, summaries = load_model(spec, resolve)
-    response = frf_settings(spec, otms, max_frequencies, frf_chunk)
+    loaded = load_model(spec, resolve)
+    model, inputs, summaries = loaded.model, loaded.inputs, loaded.summaries
+    response = frf_settings(spec, loaded.otms, max_frequencies, frf_chunk)
     report("ERD transformation", 0.1)
     erd_model = analysis.prepare(model, erd_settings(spec))
     eigen = eigen_settings(spec, left_vectors=response is not None and response.method == "modal")
@@ -76,7 +78,8 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
         report(f"case {case.name}: control and eigen solve", 0.1 + 0.85 * i / len(cases))
         res = analysis.analyse_case(erd_model, case, eigen)
         if spec.eigen.shapes is not None and shapes_sink is not None:
-            blob, summary = case_shapes(erd_model, res, spec.eigen.shapes.modes, spec.eigen.shapes.max_grids)
+            blob, summary = case_shapes(erd_model, res, spec.eigen.shapes.modes, spec.eigen.shapes.max_grids,
+                                        loaded.drawing)
             res.report["shapes"] = {**summary, **shapes_sink(i, case.name, blob)}
         if response is not None:
             report(f"case {case.name}: frequency response", 0.1 + 0.85 * (i + 0.5) / len(cases))
@@ -98,18 +101,22 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
     }
 
 
-def case_shapes(erd_model: analysis.ErdModel, case: analysis.CaseResult, n_modes: int,
-                max_grids: int) -> tuple[bytes, dict]:
+def case_shapes(erd_model: analysis.ErdModel, case: analysis.CaseResult, n_modes: int, max_grids: int,
+                drawing: Optional[Drawing] = None) -> tuple[bytes, dict]:
     """The mode-shape download of one case (:mod:`freefree.shapes`: the header names the case, its grids
-    and coordinates, the free surface, and each mode's number, frequency, eigenvalue, type and fluid energy
-    fraction) and its summary for the result (modes, grids, decimated, bytes)."""
+    and coordinates, the free surface, each mode's number, frequency, eigenvalue, type and fluid energy
+    fraction, and the drawing's edges between the grids it holds) and its summary for the result (modes,
+    grids, decimated, edges, bytes)."""
     shapes = mode_shapes(case.solution.vectors, erd_model.X, erd_model.m_rows, erd_model.model.dofs, n_modes,
                          max_grids=max_grids, fluid_set=erd_model.model.fluid_set)
     keys = ("mode", "frequency_hz", "eigenvalue", "type", "unstable", "fluid_energy_fraction")
     modes = [{k: m.get(k) for k in keys} for m in case.modes[:shapes.values.shape[0]]]
-    blob = encode_shapes(to_json_ready({"case": case["name"], "modes": modes, **shapes.header()}), shapes.values)
+    edges = shapes.edges(drawing.edges()) if drawing is not None else []
+    blob = encode_shapes(to_json_ready({"case": case["name"], "modes": modes, **shapes.header(), "edges": edges}),
+                         shapes.values)
     return blob, {"modes": len(modes), "grids": int(shapes.grids.size), "n_grids_model": shapes.n_grids_model,
-                  "decimated": bool(shapes.grids.size < shapes.n_grids_model), "bytes": len(blob)}
+                  "decimated": bool(shapes.grids.size < shapes.n_grids_model), "edges": len(edges),
+                  "bytes": len(blob)}
 
 
 def _provenance(spec: JobSpec, inputs: dict, t0: float) -> dict:

@@ -59,7 +59,7 @@ def substructure_entry(template: dict, refs: dict[str, dict]) -> dict:
     if kg:
         sub["geometric_stiffness"] = kg
     for key in (analysis.CORRECTION, "damping", "erd_stiffness", "dtm", "dtm_dofs", "modal_rigid", "fluid_block",
-                "structure_block"):
+                "structure_block", "drawing"):
         if key in refs:
             sub[key] = refs[key]
     return sub

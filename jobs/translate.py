@@ -6,9 +6,11 @@ settings of :mod:`freefree.analysis`; :func:`substructure_input` those of :mod:`
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Optional
 
 from freefree import analysis
+from freefree.formats.drawing import Drawing
 from freefree.substructures import (ReduceSettings, SubstructureInput, assemble_system, interface_force_otm,
                                     substructure_dof_otm)
 from jobs.inputs import Resolver, load_inputs
@@ -42,11 +44,26 @@ def substructure_input(sub, mats: dict) -> SubstructureInput:
                              is not None else None)
 
 
-def load_model(spec: JobSpec, resolve: Resolver
-               ) -> tuple[analysis.Model, dict[str, object], dict[str, dict], Optional[dict]]:
-    """The analysis model of the spec (one model, or the assembled substructures), the FRF output matrices by
-    output name (an interface-force output: a function of the case's prestress list giving its OTM terms),
-    each input's provenance, and a summary per substructure (None for one model)."""
+@dataclass
+class LoadedModel:
+    """What an analysis job loads: the model (one model, or the assembled substructures), the FRF output
+    matrices by output name (an interface-force output: a function of the case's prestress list giving its
+    OTM terms), each input's provenance, a summary per substructure (None for one model) and the drawing
+    of the parts that brought one (None if none did)."""
+    model: analysis.Model
+    otms: dict[str, object]
+    inputs: dict[str, dict]
+    summaries: Optional[list]
+    drawing: Optional[Drawing]
+
+
+def _drawing(parts: dict[str, dict]) -> Optional[Drawing]:
+    found = [p["drawing"] for p in parts.values() if p.get("drawing") is not None]
+    return sum(found[1:], found[0]) if found else None
+
+
+def load_model(spec: JobSpec, resolve: Resolver) -> LoadedModel:
+    """Read the inputs of an analysis job and build its model (:class:`LoadedModel`)."""
     parts, otms, inputs = load_inputs(spec, resolve)
     if spec.model is not None:
         mats = parts["model"]
@@ -57,7 +74,7 @@ def load_model(spec: JobSpec, resolve: Resolver
             erd_stiffness=mats.get("erd_stiffness"), damping=kw["damping"],
             fluid_set=[tuple(d) for d in spec.model.fluid_set] if spec.model.fluid_set else None,
             labels=mats["_labels"])
-        return model, otms, inputs, None
+        return LoadedModel(model, otms, inputs, None, _drawing(parts))
     system = assemble_system([substructure_input(s, parts[f"substructures[{s.name}]"]) for s in spec.substructures],
                              backend=spec.eigen.backend)
     for o in (spec.frf.outputs if spec.frf is not None else []):
@@ -69,7 +86,7 @@ def load_model(spec: JobSpec, resolve: Resolver
             otms[o.name] = (lambda prestress, f=f: interface_force_otm(
                 system.assembly, f.substructure, system.model.dofs.size, f.component, point=f.point,
                 prestress=prestress, viscous=spec.frf.damping.viscous))
-    return system.model, otms, inputs, system.summaries
+    return LoadedModel(system.model, otms, inputs, system.summaries, _drawing(parts))
 
 
 def frf_settings(spec: JobSpec, otms: dict, max_points: int,

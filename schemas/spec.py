@@ -75,6 +75,8 @@ class ModelSpec(Strict):
     follower_correction: Optional[MatrixRef] = Field(None, description="K^cor (prestress name "
                                                      "'follower_correction'); may be nonsymmetric")
     erd_mass: Optional[MatrixRef] = Field(None, description="(R+N)-square ERD-form mass addition")
+    drawing: Optional[MatrixRef] = Field(None, description="element connectivity to draw the model with (CSV "
+                                         "g1,g2,g3,g4: lines, triangles, quads); for viewers only")
     erd_stiffness: Optional[MatrixRef] = Field(None, description="(R+N)-square ERD-form stiffness addition")
     damping: Optional[MatrixRef] = Field(None, description="viscous damping matrix in absolute coordinates, "
                                          "used by frf.damping.viscous")
@@ -90,7 +92,7 @@ class ModelSpec(Strict):
         return v
 
     def references(self) -> dict[str, MatrixRef]:
-        return part_references(self, ("follower_correction", "erd_mass", "erd_stiffness", "damping"))
+        return part_references(self, ("follower_correction", "erd_mass", "erd_stiffness", "damping", "drawing"))
 
 
 class ReduceSpec(Strict):
@@ -141,6 +143,8 @@ class SubstructureSpec(Strict):
     dtm: Optional[MatrixRef] = Field(None, description="form cb: the data-recovery matrix u_o = DTM x of a "
                                      "reduce job (n_out x (boundary + modal)), for substructure_dof outputs")
     dtm_dofs: Optional[MatrixRef] = Field(None, description="form cb: the DOF table of the DTM's rows")
+    drawing: Optional[MatrixRef] = Field(None, description="element connectivity to draw the part with (CSV "
+                                         "g1,g2,g3,g4); for viewers only")
     fluid_block: Optional[MatrixRef] = Field(None, description="form cb: T' M_f T, the fluid-set block of the "
                                              "mass in CB coordinates (a reduce job of a part with a fluid_set "
                                              "writes it), for mode typing; with structure_block")
@@ -189,7 +193,7 @@ class SubstructureSpec(Strict):
         return self
 
     def references(self) -> dict[str, MatrixRef]:
-        return part_references(self, ("follower_correction", "damping", "erd_stiffness", "dtm", "dtm_dofs",
+        return part_references(self, ("drawing", "follower_correction", "damping", "erd_stiffness", "dtm", "dtm_dofs",
                                       "modal_rigid", "fluid_block", "structure_block"))
 
 

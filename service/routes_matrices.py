@@ -20,7 +20,7 @@ from service.errors import ApiError, not_found, page_cursor
 router = APIRouter(prefix="/v1/matrices", tags=["matrices"])
 
 PUBLIC = ("id", "name", "format", "kind", "shape", "nnz", "dtype", "symmetric", "sparse", "sha256", "bytes",
-          "op4_name", "n_dof", "created_at")
+          "op4_name", "n_dof", "n_elements", "created_at")
 
 
 class MatrixInfo(BaseModel):
@@ -37,6 +37,7 @@ class MatrixInfo(BaseModel):
     bytes: int
     op4_name: Optional[str] = None
     n_dof: Optional[int] = None
+    n_elements: Optional[int] = None
     created_at: str
 
 

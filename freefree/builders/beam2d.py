@@ -21,6 +21,7 @@ import numpy as np
 
 from ..dofsets import DofTable
 from ..errors import InputError
+from ..formats.drawing import Drawing
 from .common import StructuralModel, assemble_chain
 
 
@@ -93,5 +94,6 @@ def planar_beam(*, n_elements: int, length: float, mass_per_length: float, EI: f
         dofs=dofs, mass=M, stiffness=K,
         geometric_stiffness={"dead": KG, "follower": KG.copy()},
         follower_correction=KC,
+        drawing=Drawing.of([(first_grid + e, first_grid + e + 1) for e in range(n_elements)]),
         description=(f"planar beam, {n_elements} elements, length {length}, mass/length {mass_per_length}, "
                      f"EI {EI}, axial compression {axial.tolist() if np.ptp(axial) else float(axial[0])}"))

@@ -53,6 +53,7 @@ from ..dofsets import DofTable
 from ..errors import InputError
 from .beam2d import (element_follower_correction, element_geometric_stiffness, element_mass,
                      element_stiffness)
+from ..formats.drawing import Drawing
 from .common import StructuralModel, assemble_chain
 
 _PARALLEL_TOL = 1e-6          # |sin| between orientation and element axis below which they are "parallel"
@@ -262,6 +263,7 @@ def beam3d(*, nodes, E, G, A, Iy, Iz, J, mass_per_length, rotary_inertia=None,
     return StructuralModel(
         dofs=_dof_table(xyz, first_grid), mass=M, stiffness=K,
         geometric_stiffness={"dead": KG, "follower": KG.copy()}, follower_correction=KC,
+        drawing=Drawing.of([(first_grid + e, first_grid + e + 1) for e in range(n_el)]),
         description=(f"3D beam, {n_el} elements, {xyz.shape[0]} nodes, length {float(lengths.sum())}, "
                      f"orientation {v.tolist()}, axial compression "
                      f"{axial.tolist() if np.ptp(axial) else float(axial[0])}"))

@@ -7,6 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..dofsets import DofTable
+from ..formats.drawing import Drawing
 
 
 @dataclass
@@ -23,6 +24,7 @@ class StructuralModel:
     geometric_stiffness: dict[str, sp.csr_matrix] = field(default_factory=dict)
     follower_correction: sp.csr_matrix | None = None
     description: str = ""
+    drawing: Drawing | None = None           # the elements as grid ids, for viewers
 
 
 def assemble_chain(blocks: list[np.ndarray], dof_per_node: int, n_dof: int) -> sp.csr_matrix:

@@ -114,7 +114,7 @@ Liquid of the upper stage is a lumped mass (no sloshing). ERD point: the core en
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -123,6 +123,7 @@ from ..analysis import ErdSettings, Model
 from ..cb import Assembly, CBModel, Substructure, assemble, craig_bampton
 from ..dofsets import DofTable
 from ..errors import InputError
+from ..formats.drawing import Drawing
 from ..fluids import MergedModel, beam_tank_liquid, merge
 from .beam3d import beam3d
 from .common import StructuralModel
@@ -341,6 +342,16 @@ def _sub(name: str, model: StructuralModel, pressure: StructuralModel | None = N
     return Substructure(name=name, K=model.stiffness, M=model.mass, dofs=model.dofs, extra=extra)
 
 
+def chain_drawing(parts: Iterable[Substructure]) -> Drawing:
+    """Lines between consecutive grids of each 1D part (a beam's nodes are numbered along it; a stiff arm
+    has two grids)."""
+    rows = []
+    for part in parts:
+        grids = list(dict.fromkeys(int(g) for g in part.dofs.grid))
+        rows += list(zip(grids[:-1], grids[1:]))
+    return Drawing.of(rows)
+
+
 def tank_pressure_compression(z_nodes: np.ndarray, tanks: Sequence[Mapping]) -> np.ndarray:
     """Per element of a stick along z: the axial force (compression > 0) of the ullage pressure, -p pi R^2 on
     the elements between each tank's bottom and top, 0 elsewhere."""
@@ -468,6 +479,12 @@ class Launcher:
                                   fluid_set=list(v.fluid_set)),
                 SubstructureInput("payload", full.dofs, full.K, full.M, {"dead": full.extra["dead"]},
                                   reduce=self.payload.reduce)]
+
+    def drawings(self) -> dict[str, Drawing]:
+        """The substructures' drawings ("vehicle", "payload"): every beam as the chain of its grids and every
+        stiff arm as the line between its two (the liquids' free-surface grids are drawn as points)."""
+        return {"vehicle": chain_drawing(self.info["vehicle_parts"]),
+                "payload": chain_drawing(self.payload.full.substructures.values())}
 
     def interface_force_otm(self, prestress: Sequence[str] = ()) -> dict:
         """OTM rows (1 x N, on the absolute n-set of ``model``) of the payload interface lateral force: the

@@ -37,6 +37,7 @@ import scipy.sparse as sp
 from ..dofsets import DofTable
 from ..errors import InputError
 from ..quad import bilinear_shapes
+from ..formats.drawing import Drawing
 from .common import StructuralModel
 
 _G2 = np.array([-1.0, 1.0]) / np.sqrt(3.0)
@@ -152,7 +153,7 @@ def shell_mesh(nodes: np.ndarray, quads: np.ndarray, *, E: float, nu: float, t: 
     gids = first_grid + np.arange(nn) if grids is None else np.asarray(grids, dtype=np.int64)
     dofs = DofTable(np.repeat(gids, 6), np.tile(np.arange(1, 7), nn), np.repeat(nodes, 6, axis=0))
     return StructuralModel(dofs, (0.5 * (M + M.T)).tocsr(), (0.5 * (K + K.T)).tocsr(),
-                           description=f"shell mesh, {quads.shape[0]} quads, t = {t}")
+                           description=f"shell mesh, {quads.shape[0]} quads, t = {t}", drawing=Drawing.of(gids[quads]))
 
 
 def box_shell(a: float, b: float, height: float, x: np.ndarray, y: np.ndarray, z: np.ndarray, *, E: float,

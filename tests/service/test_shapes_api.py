@@ -18,6 +18,14 @@ def test_shapes_download_size_values_and_errors(make_client, redis_worker, beam_
     spec = upload_spec(c, beam_spec)
     named = [[g, comp] for g in (1, 4, 11) for comp in (2, 6)]
     spec["eigen"].update(shapes={"modes": 5}, shape_dofs=named)
+    with open(beam_spec.parent / "beam" / "drawing.csv", "rb") as f:
+        up = c.post("/v1/matrices", files={"file": ("drawing.csv", f)})
+    assert up.status_code == 201 and up.json()["matrices"][0]["kind"] == "drawing", up.text
+    assert up.json()["matrices"][0]["n_elements"] == 10
+    spec["model"]["drawing"] = {"id": up.json()["matrices"][0]["id"]}
+    wrong = c.post("/v1/jobs", json={**spec, "model": {**spec["model"], "drawing": spec["model"]["mass"]}})
+    assert wrong.status_code == 422 and "model.drawing: " in wrong.json()["message"] \
+        and "is a matrix, not a CSV drawing" in wrong.json()["message"], wrong.text
     r = c.post("/v1/jobs", json=spec)
     assert r.status_code == 202, r.text
     job = wait_job(c, r.json()["id"])
@@ -32,6 +40,7 @@ def test_shapes_download_size_values_and_errors(make_client, redis_worker, beam_
         header, values = decode(blob)
         assert len(blob) == ref["bytes"] == 12 + hlen + 4 * 5 * 11 * 2
         assert header["case"] == case["name"] and values.shape == (5, 11, 2) and header["grids"] == list(range(1, 12))
+        assert header["edges"] == [[i, i + 1] for i in range(10)]
         assert [m["frequency_hz"] for m in header["modes"]] == [m["frequency_hz"] for m in case["modes"][:5]]
         at = np.array(case["mode_shapes"]["values"])[:5]          # modes x named DOF
         for j, (g, comp) in enumerate(named):

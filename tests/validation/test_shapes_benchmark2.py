@@ -33,6 +33,7 @@ def test_the_controlled_rotation_of_benchmark_2_bends_the_beam_as_the_series_say
     spec = json.loads(spec_path.read_text())
     spec["cases"] = [{"name": "dead-controlled", "prestress": ["dead"], "control": True}]
     spec["eigen"]["shapes"] = {"modes": 4}
+    spec["model"]["drawing"] = {"path": "beam/drawing.csv"}          # the beam's 10 elements, for viewers
     spec_path.write_text(json.dumps(spec))
     out = subprocess.run([sys.executable, "-m", "cli.main", "run", str(spec_path), "-o", str(tmp_path / "r.json")],
                          capture_output=True, text=True, timeout=300)
@@ -42,6 +43,7 @@ def test_the_controlled_rotation_of_benchmark_2_bends_the_beam_as_the_series_say
     header, values = decode(open(ref["file"], "rb").read())
     assert ref["bytes"] == len(open(ref["file"], "rb").read()) and header["case"] == "dead-controlled"
     assert header["components"] == [2, 6] and values.shape == (4, 11, 2)
+    assert header["edges"] == [[i, i + 1] for i in range(10)] and ref["edges"] == 10
     x = np.array(header["xyz"])[:, 0]
     rigid = [k for k, m in enumerate(header["modes"]) if m["type"] == "rigid"]
     assert len(rigid) == 2
