@@ -98,17 +98,9 @@ class Drawing:
 
 
 def read_drawing(path: str | os.PathLike, *, label: str | None = None) -> Drawing:
-    path = Path(path)
-    label = label or path.name
-    if not path.is_file():
-        raise InputError(f"{label}: file not found ({path})")
-    if path.stat().st_size > MAX_BYTES:
-        raise InputError(f"{label}: drawing larger than {MAX_BYTES} bytes")
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError(f"{label}: not a text CSV file") from None
-    return Drawing.from_csv_text(text, source=label)
+    from .matrices import read_csv_text
+    label = label or Path(path).name
+    return Drawing.from_csv_text(read_csv_text(path, label, "drawing (g1,g2,g3,g4)", MAX_BYTES), source=label)
 
 
 def write_drawing(path: str | os.PathLike, drawing: Drawing) -> None:

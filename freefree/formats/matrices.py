@@ -334,22 +334,28 @@ def read_matrix(path: str | os.PathLike, fmt: str | None = None, *, label: str |
     return mats[0].matrix
 
 
-def read_dof_table(path: str | os.PathLike, *, label: str | None = None,
-                   max_bytes: int = 512 * 1024 * 1024) -> DofTable:
+def read_csv_text(path: str | os.PathLike, label: str, what: str, max_bytes: int) -> str:
+    """The text of a small CSV input (a DOF table, a drawing), refused with ``label`` named when it is
+    missing, over ``max_bytes``, a matrix file or not text."""
     path = Path(path)
-    label = label or path.name
     if not path.is_file():
         raise InputError(f"{label}: file not found ({path})")
     if path.stat().st_size > max_bytes:
-        raise InputError(f"{label}: DOF table larger than {max_bytes} bytes")
+        raise InputError(f"{label}: {what} larger than {max_bytes} bytes")
     raw = path.read_bytes()
     if raw.startswith((NPY_MAGIC, ZIP_MAGIC, b"%%MatrixMarket")):
-        raise InputError(f"{label}: expected a CSV DOF table (grid,component,x,y,z), got a matrix file")
+        raise InputError(f"{label}: expected a CSV {what}, got a matrix file")
     try:
-        text = raw.decode("utf-8-sig")
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise InputError(f"{label}: not a text CSV file") from None
-    return DofTable.from_csv_text(text, source=label)
+
+
+def read_dof_table(path: str | os.PathLike, *, label: str | None = None,
+                   max_bytes: int = 512 * 1024 * 1024) -> DofTable:
+    label = label or Path(path).name
+    return DofTable.from_csv_text(read_csv_text(path, label, "DOF table (grid,component,x,y,z)", max_bytes),
+                                  source=label)
 
 
 def write_mtx(path: str | os.PathLike, A) -> None:
