@@ -80,7 +80,7 @@ def _read_json(path: Path) -> Optional[dict]:
 
 # -- record <-> row ---------------------------------------------------------------------------------
 _PLAIN = ("id", "owner", "status", "name", "created_at", "started_at", "finished_at", "heartbeat_at",
-          "attempts", "runner", "outbox", "sent_at")
+          "attempts", "runner", "outbox", "sent_at", "expired_at")
 
 
 def _record(row, chunk_rows: Iterable) -> dict:
@@ -120,7 +120,24 @@ def new_record(owner: str, spec: dict, job_id: str) -> dict:
             "progress": {"stage": "queued", "fraction": 0.0}, "error": None, "created_at": now(),
             "started_at": None, "finished_at": None, "heartbeat_at": None, "attempts": 0,
             "name": spec.get("name"), "spec": spec, "runner": None, "outbox": Outbox.PENDING.value,
-            "sent_at": None, "joining": False}
+            "sent_at": None, "joining": False, "expired_at": None}
+
+
+def spec_matrix_ids(node: Any) -> set[str]:
+    """The ids of the uploaded matrices a spec references: every ``{"id": "mat_..."}`` in it."""
+    if isinstance(node, list):
+        return set().union(*map(spec_matrix_ids, node)) if node else set()
+    if not isinstance(node, dict):
+        return set()
+    own = {node["id"]} if isinstance(node.get("id"), str) and valid_id(node["id"], "mat") else set()
+    return own.union(*map(spec_matrix_ids, node.values()))
+
+
+def _insert_references(conn: Connection, recs: Iterable[dict]) -> None:
+    """Record the matrices the jobs ``recs`` reference (a live job's matrices are kept by retention)."""
+    rows = [{"job_id": r["id"], "matrix_id": m} for r in recs for m in sorted(spec_matrix_ids(r["spec"]))]
+    if rows:
+        conn.execute(insert(t.job_matrices), rows)
 
 
 @dataclass(frozen=True)
@@ -227,12 +244,18 @@ class Store:
             return False
         with self.db.writing() as conn:
             gone = conn.execute(delete(t.matrices).where(t.matrices.c.id == mid)).rowcount
+        self.remove_matrix_files(mid)
+        return bool(gone)
+
+    def remove_matrix_files(self, mid: str) -> None:
+        """Delete a matrix's folder (its record deleted already): renamed first, so that a reader never sees
+        it half gone."""
         folder = self.matrices / mid
         if folder.is_dir():
             trash = self.matrices / f".{mid}.{uuid.uuid4().hex[:8]}.deleted"
-            os.replace(folder, trash)
-            shutil.rmtree(trash, ignore_errors=True)
-        return bool(gone)
+            with contextlib.suppress(FileNotFoundError):      # another process removed it first
+                os.replace(folder, trash)
+                shutil.rmtree(trash, ignore_errors=True)
 
     def iter_matrices(self, owner: Optional[str] = None) -> Iterator[dict]:
         q = select(t.matrices.c.meta).order_by(t.matrices.c.created_at.desc(), t.matrices.c.id.desc())
@@ -333,6 +356,7 @@ class Store:
         try:
             with self.db.writing() as conn:
                 conn.execute(insert(t.jobs).values(id=job_id, **_row(rec), version=1))
+                _insert_references(conn, [rec])
                 _count(conn, {(owner, rec["status"]): 1})
                 if idempotency is not None:
                     key, spec_hash = idempotency
@@ -355,6 +379,7 @@ class Store:
             fresh = [r for r in recs if r["id"] not in have]
             if fresh:
                 conn.execute(insert(t.jobs), [{"id": r["id"], **_row(r), "version": 1} for r in fresh])
+                _insert_references(conn, [r for r in fresh if not r.get("expired_at")])
                 for r in fresh:
                     if r.get("chunks"):
                         self._write_chunks(conn, r)
@@ -498,6 +523,13 @@ class Store:
 
     def get_partial(self, jid: str, chunk: int) -> Optional[dict]:
         return _read_json(self._partial_path(jid, chunk))
+
+    def remove_result_files(self, jid: str, chunks_of: Optional[int] = None) -> None:
+        """Delete a job's result and the partial results of its ``chunks_of`` chunks (by name: no listing of
+        the results folder)."""
+        (self.results / f"{jid}.json").unlink(missing_ok=True)
+        for i in range(int(chunks_of or 0)):
+            self._partial_path(jid, i).unlink(missing_ok=True)
 
     def drop_partials(self, jid: str) -> None:
         for p in self.results.glob(f"{jid}.chunk*.json"):

@@ -32,10 +32,13 @@ jobs = Table(
     Column("chunks_dispatched_at", TIME),
     Column("joining", Boolean, nullable=False),
     Column("version", Integer, nullable=False),           # +1 at every write (long-poll change test)
+    Column("expired_at", TIME),                           # retention: its result files deleted (jobs.retention)
     Index("ix_jobs_owner_created", "owner", "created_at", "id"),
     Index("ix_jobs_owner_status_created", "owner", "status", "created_at", "id"),
     Index("ix_jobs_status_heartbeat", "status", "heartbeat_at"),
     Index("ix_jobs_status_outbox_sent", "status", "outbox", "sent_at"),
+    # retention: finished jobs not expired yet by finish time, expired ones by expiry time (range reads)
+    Index("ix_jobs_expiry", "expired_at", "finished_at"),
 )
 
 chunks = Table(
@@ -66,6 +69,16 @@ matrices = Table(
     Column("meta", Text, nullable=False),                 # the whole metadata, JSON
     Index("ix_matrices_owner_created", "owner", "created_at", "id"),
     Index("ix_matrices_source_job", "source_job"),
+    Index("ix_matrices_created", "created_at"),           # retention: old matrices of every owner
+)
+
+# the uploaded matrices a job's spec references, while the job is live (rows go when it expires): a
+# matrix with none is not in use (retention)
+job_matrices = Table(
+    "job_matrices", metadata,
+    Column("job_id", String(40), ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True),
+    Column("matrix_id", String(40), primary_key=True),
+    Index("ix_job_matrices_matrix", "matrix_id"),
 )
 
 idempotency = Table(
