@@ -45,11 +45,12 @@ def resend_due(store: Store, enqueue: Enqueue, *, resend_after: float,
 
 def revive_for_retry(store: Store, job_id: str) -> tuple[dict | None, bool]:
     """A retry with the Idempotency-Key of ``job_id``: (record, must send). A job whose first submission
-    failed because the broker was away is queued again (its message pending); a job still queued with its
-    message pending (the first request died before sending) is sent by this request too."""
+    failed because the broker was away is queued again (its message pending), unless retention expired it;
+    a job still queued with its message pending (the first request died before sending) is sent by this
+    request too."""
     def retry(r: dict) -> None:
         if r["status"] == JobStatus.FAILED.value and (r.get("error") or {}).get("code") == BROKER_UNAVAILABLE \
-                and not r.get("started_at"):
+                and not r.get("started_at") and not r.get("expired_at"):
             r.update(status=JobStatus.QUEUED.value, error=None, finished_at=None, outbox=Outbox.PENDING.value,
                      progress={"stage": "queued", "fraction": 0.0})
     rec = store.update_job(job_id, retry)

@@ -72,6 +72,11 @@ class Settings(BaseSettings):
                                                   "'python -m worker.inspect' process each")
     max_concurrent_inspections: int = Field(2, ge=1, description="uploads parsed at once by one API process")
     retry_after_seconds: int = Field(2, ge=1)
+    retention_days: Optional[float] = Field(None, gt=0, description="days a finished job keeps its results "
+                                            "(then they are deleted and the record marked expired: 410 Gone), "
+                                            "as many again before its record goes; uploaded matrices older "
+                                            "than this that no live job references are deleted too (unset: "
+                                            "everything is kept)")
 
     @property
     def sweep_interval(self) -> float:
