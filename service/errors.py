@@ -25,6 +25,13 @@ def not_found(what: str, id_: str) -> ApiError:
     return ApiError(404, "not_found", f"no {what} with id {id_!r}")
 
 
+def expired(job_id: str, expired_at: str, days: Optional[float]) -> ApiError:
+    """410 for the result of a job whose results the retention sweep deleted."""
+    period = f"{days:g} days" if days else "a period"
+    return ApiError(410, "expired", f"the results of job {job_id} expired at {expired_at} and were deleted: "
+                    f"a finished job keeps them for {period} (FREEFREE_RETENTION_DAYS)")
+
+
 def page_cursor(token: Optional[str]):
     """The cursor a ``page_token`` query parameter names (None without one); a token this service did not
     give out is a 422."""

@@ -10,6 +10,7 @@ from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
+from jobs import retention
 from jobs.settings import Settings, get_settings
 from schemas.errors import ErrorBody
 from service import errors, routes_jobs, routes_matrices
@@ -35,11 +36,13 @@ async def _sweeper(app: FastAPI) -> None:
     """Every ``sweep_interval`` seconds: requeue (or fail, past max_attempts) the running jobs whose
     heartbeat is older than ``stale_after_seconds``: a job whose worker vanished is noticed without
     anyone polling it; send again the FRF chunks that have waited past ``chunk_wait_seconds`` and the
-    messages the outbox owes; remove partial uploads left by a dead API process."""
+    messages the outbox owes; remove partial uploads left by a dead API process; with
+    FREEFREE_RETENTION_DAYS, expire old results and delete old records and matrices (jobs.retention)."""
     settings: Settings = app.state.settings
 
     def once():
         app.state.store.remove_partial_uploads(settings.partial_upload_seconds)
+        retention.sweep(app.state.store, settings.retention_days)
         return sweep_stale(app.state.store, stale_after=settings.stale_after_seconds,
                            max_attempts=settings.max_attempts,
                            enqueue=lambda jid: routes_jobs.enqueue(app, jid),

@@ -21,14 +21,14 @@ from service.dependencies import principal, store
 from jobs import outbox
 from jobs.paging import next_cursor
 from jobs.store import ACTIVE, TERMINAL, Store, new_id, now
-from service.errors import ApiError, not_found, page_cursor
+from service.errors import ApiError, expired, not_found, page_cursor
 from worker.celery_app import TASK_NAME
 from worker.tasks import is_stale, reap_job
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
 ERRORS = {401: {"model": ErrorBody}, 404: {"model": ErrorBody}, 409: {"model": ErrorBody},
-          422: {"model": ErrorBody}, 429: {"model": ErrorBody}, 503: {"model": ErrorBody}}
+          410: {"model": ErrorBody}, 422: {"model": ErrorBody}, 429: {"model": ErrorBody}, 503: {"model": ErrorBody}}
 
 
 class Progress(BaseModel):
@@ -51,6 +51,7 @@ class JobStatus(BaseModel):
     started_at: Optional[str] = None
     finished_at: Optional[str] = None
     attempts: int = 0
+    expired_at: Optional[str] = None     # set once retention deleted its results (FREEFREE_RETENTION_DAYS)
 
 
 class JobList(BaseModel):
@@ -63,7 +64,7 @@ class JobList(BaseModel):
 
 def public(rec: dict) -> dict:
     return {k: rec.get(k) for k in ("id", "name", "status", "progress", "error", "created_at", "started_at",
-                                    "finished_at", "attempts")}
+                                    "finished_at", "attempts", "expired_at")}
 
 
 def _owned(st: Store, job_id: str, who: str) -> dict:
@@ -396,6 +397,8 @@ async def job_events(job_id: str, request: Request, who: str = Depends(principal
 def _result_path(request: Request, st: Store, job_id: str, who: str):
     """The stored result file of a finished job; 409 while it runs or when it did not succeed."""
     rec = _owned(st, job_id, who)
+    if rec.get("expired_at"):
+        raise expired(job_id, rec["expired_at"], request.app.state.settings.retention_days)
     if rec["status"] == "succeeded":
         path = st.result_path(job_id)
         if path is None:
