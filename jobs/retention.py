@@ -26,7 +26,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
-from sqlalchemy import Select, delete, exists, select, update
+from sqlalchemy import Delete, Select, Update, delete, exists, select, update
 
 from jobs import tables as t
 from jobs.clock import Clock, now, shift
@@ -50,17 +50,23 @@ class Swept:
         return bool(self.expired or self.matrices or self.deleted)
 
 
+def _locked(q: Select) -> Select:
+    """``q`` taking its rows' locks, skipping those another sweeper holds (PostgreSQL; SQLite has one writer
+    at a time): two API processes sweeping together split the rows instead of changing them twice."""
+    return q.with_for_update(skip_locked=True)
+
+
 def due_results(cutoff: str, batch: int = BATCH) -> Select:
     """Finished jobs not expired yet that finished before ``cutoff``, oldest first."""
     j = t.jobs.alias("due")
-    return (select(j.c.id).where(j.c.expired_at.is_(None), j.c.finished_at < cutoff, j.c.status.in_(TERMINAL))
-            .order_by(j.c.finished_at).limit(batch))
+    return _locked(select(j.c.id).where(j.c.expired_at.is_(None), j.c.finished_at < cutoff,
+                                        j.c.status.in_(TERMINAL)).order_by(j.c.finished_at).limit(batch))
 
 
 def due_records(cutoff: str, batch: int = BATCH) -> Select:
     """Jobs expired before ``cutoff``, first expired first."""
     j = t.jobs.alias("due")
-    return select(j.c.id).where(j.c.expired_at < cutoff).order_by(j.c.expired_at).limit(batch)
+    return _locked(select(j.c.id).where(j.c.expired_at < cutoff).order_by(j.c.expired_at).limit(batch))
 
 
 def due_matrices(cutoff: str, batch: int = BATCH) -> Select:
@@ -68,17 +74,33 @@ def due_matrices(cutoff: str, batch: int = BATCH) -> Select:
     m = t.matrices.alias("due")
     used = exists().where(t.job_matrices.c.matrix_id == m.c.id)
     made_by_live = exists().where(t.jobs.c.id == m.c.source_job, t.jobs.c.expired_at.is_(None))
-    return (select(m.c.id).where(m.c.created_at < cutoff, ~used, ~made_by_live)
-            .order_by(m.c.created_at).limit(batch))
+    return _locked(select(m.c.id).where(m.c.created_at < cutoff, ~used, ~made_by_live)
+                   .order_by(m.c.created_at).limit(batch))
+
+
+# The statements of the three steps (the tests read their plans). The row a statement changes is found by
+# its primary key from the ids its subquery selects on the step's index: no condition besides the ids, which
+# the planner could take for a way in (``expired_at IS NULL`` is every live job).
+def expiring(cutoff: str, at: str, batch: int = BATCH) -> Update:
+    c = t.jobs.c
+    return (update(t.jobs).where(c.id.in_(due_results(cutoff, batch)))
+            .values(expired_at=at, version=c.version + 1).returning(c.id, c.chunks_of))
+
+
+def deleting_matrices(cutoff: str, batch: int = BATCH) -> Delete:
+    return delete(t.matrices).where(t.matrices.c.id.in_(due_matrices(cutoff, batch))).returning(t.matrices.c.id)
+
+
+def deleting_records(cutoff: str, batch: int = BATCH) -> Delete:
+    c = t.jobs.c
+    return delete(t.jobs).where(c.id.in_(due_records(cutoff, batch))).returning(c.id, c.owner, c.status, c.chunks_of)
 
 
 def expire_results(store: Store, cutoff: str, *, at: str, batch: int = BATCH) -> list[str]:
     """Step 1: mark expired (at ``at``) the jobs that finished before ``cutoff``, drop their matrix
     references, delete their result files; return their ids."""
-    c = t.jobs.c
     with store.db.writing() as conn:
-        rows = conn.execute(update(t.jobs).where(c.id.in_(due_results(cutoff, batch)), c.expired_at.is_(None))
-                            .values(expired_at=at, version=c.version + 1).returning(c.id, c.chunks_of)).all()
+        rows = conn.execute(expiring(cutoff, at, batch)).all()
         if rows:
             conn.execute(delete(t.job_matrices).where(t.job_matrices.c.job_id.in_([r.id for r in rows])))
     for r in rows:
@@ -89,8 +111,7 @@ def expire_results(store: Store, cutoff: str, *, at: str, batch: int = BATCH) ->
 def delete_matrices(store: Store, cutoff: str, *, batch: int = BATCH) -> list[str]:
     """Step 2: delete the matrices created before ``cutoff`` that no live job uses; return their ids."""
     with store.db.writing() as conn:
-        ids = list(conn.execute(delete(t.matrices).where(t.matrices.c.id.in_(due_matrices(cutoff, batch)))
-                                .returning(t.matrices.c.id)).scalars())
+        ids = list(conn.execute(deleting_matrices(cutoff, batch)).scalars())
     for mid in ids:
         store.remove_matrix_files(mid)
     return ids
@@ -99,10 +120,8 @@ def delete_matrices(store: Store, cutoff: str, *, batch: int = BATCH) -> list[st
 def delete_records(store: Store, cutoff: str, *, batch: int = BATCH) -> list[str]:
     """Step 3: delete the jobs expired before ``cutoff`` with their idempotency keys (their attempts, chunk
     states and references by cascade) and count them out of the listing; return their ids."""
-    c = t.jobs.c
     with store.db.writing() as conn:
-        rows = conn.execute(delete(t.jobs).where(c.id.in_(due_records(cutoff, batch)))
-                            .returning(c.id, c.owner, c.status, c.chunks_of)).all()
+        rows = conn.execute(deleting_records(cutoff, batch)).all()
         if rows:
             conn.execute(delete(t.idempotency).where(t.idempotency.c.job_id.in_([r.id for r in rows])))
             deltas: dict[tuple[str, str], int] = {}

@@ -214,15 +214,20 @@ def _indexes(plan: str) -> set[str]:
 
 
 def test_each_step_reads_an_index_not_the_finished_jobs(store_factory):
+    """The statements a sweep runs, as the database plans them: each finds its rows on the step's index and
+    changes them by primary key (on SQLite the cascades of a deleted job are read by key too)."""
     st = store_factory()
     for _ in range(20):
         _finish(st, st.create_job("alice", _spec(_matrix(st)["id"]))["id"])
     cutoff = now()
-    assert _indexes(_plan(st, retention.due_results(cutoff))) == {"ix_jobs_expiry"}
-    assert _indexes(_plan(st, retention.due_records(cutoff))) == {"ix_jobs_expiry"}
-    jobs_pk = "sqlite_autoindex_jobs_1" if st.db.sqlite else "jobs_pkey"   # the source job, by its id
-    assert _indexes(_plan(st, retention.due_matrices(cutoff))) == {"ix_matrices_created", "ix_job_matrices_matrix",
-                                                                   jobs_pk}
+
+    def pk(table: str) -> str:
+        return f"sqlite_autoindex_{table}_1" if st.db.sqlite else f"{table}_pkey"
+    assert _indexes(_plan(st, retention.expiring(cutoff, cutoff))) == {"ix_jobs_expiry", pk("jobs")}
+    assert _indexes(_plan(st, retention.deleting_matrices(cutoff))) == {
+        "ix_matrices_created", "ix_job_matrices_matrix", pk("jobs"), pk("matrices")}
+    cascades = {pk("job_matrices"), pk("job_attempts"), pk("job_chunks")} if st.db.sqlite else set()
+    assert _indexes(_plan(st, retention.deleting_records(cutoff))) == {"ix_jobs_expiry", pk("jobs")} | cascades
 
 
 def test_the_migration_records_the_references_of_the_jobs_it_finds(tmp_path, database_url):
