@@ -45,11 +45,12 @@ def resend_due(store: Store, enqueue: Enqueue, *, resend_after: float,
 
 def revive_for_retry(store: Store, job_id: str) -> tuple[dict | None, bool]:
     """A retry with the Idempotency-Key of ``job_id``: (record, must send). A job whose first submission
-    failed because the broker was away is queued again (its message pending); a job still queued with its
-    message pending (the first request died before sending) is sent by this request too."""
+    failed because the broker was away is queued again (its message pending), unless retention expired it;
+    a job still queued with its message pending (the first request died before sending) is sent by this
+    request too."""
     rec = store.get_job(job_id)
     if rec is not None and rec["status"] == JobStatus.FAILED.value and not rec.get("started_at") \
-            and (rec.get("error") or {}).get("code") == BROKER_UNAVAILABLE:
+            and not rec.get("expired_at") and (rec.get("error") or {}).get("code") == BROKER_UNAVAILABLE:
         rec = store.change_job(job_id, Change((JobStatus.FAILED.value,), {
             "status": JobStatus.QUEUED.value, "error": None, "finished_at": None, "outbox": Outbox.PENDING.value,
             "progress": {"stage": "queued", "fraction": 0.0}}, expect=(("error", rec["error"]),))).record

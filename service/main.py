@@ -13,8 +13,8 @@ from fastapi.responses import JSONResponse
 from jobs.settings import Settings, get_settings
 from schemas.errors import ErrorBody
 from service import errors, routes_jobs, routes_matrices
-from service.body_limit import BodyLimit
 from jobs.sweep import sweep
+from service.body_limit import BodyLimit
 from worker.celery_app import job_sender, make_celery
 
 log = logging.getLogger("freefree.service")
@@ -35,7 +35,8 @@ async def _sweeper(app: FastAPI) -> None:
     """Every ``sweep_interval`` seconds: requeue (or fail, past max_attempts) the running jobs whose
     heartbeat is older than ``stale_after_seconds``: a job whose worker vanished is noticed without
     anyone polling it; send again the FRF chunks that have waited past ``chunk_wait_seconds`` and the
-    messages the outbox owes; remove partial uploads left by a dead API process."""
+    messages the outbox owes; remove partial uploads left by a dead API process; with
+    FREEFREE_RETENTION_DAYS, expire old results and delete old records and matrices (jobs.retention)."""
     settings: Settings = app.state.settings
     while True:
         await asyncio.sleep(settings.sweep_interval)
