@@ -12,7 +12,7 @@ from fastapi.responses import JSONResponse
 
 from jobs.settings import Settings, get_settings
 from schemas.errors import ErrorBody
-from service import errors, routes_jobs, routes_matrices
+from service import errors, portal, routes_jobs, routes_matrices
 from service.body_limit import BodyLimit
 from worker.celery_app import make_celery
 from worker.tasks import sweep_stale
@@ -97,7 +97,7 @@ def _openapi(app: FastAPI) -> dict:
 
 def create_app(settings: Optional[Settings] = None) -> FastAPI:
     settings = settings or get_settings()
-    app = FastAPI(title="freefree", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="freefree", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Modal analysis of free-free launcher structural models: upload matrices, "
                               "submit job specs, fetch results. Errors are JSON {code, message}.")
     app.state.key_table = settings.key_table()           # sha256(key) -> principal
@@ -109,6 +109,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     errors.install(app)
     app.include_router(routes_matrices.router)
     app.include_router(routes_jobs.router)
+    portal.install(app)                           # the portal at /, Swagger UI and ReDoc from local files
     app.add_middleware(BodyLimit, max_bytes=settings.max_spec_bytes,
                        exempt=frozenset({("POST", routes_matrices.router.prefix)}))   # streamed, own limit
     app.openapi = lambda: _openapi(app)
