@@ -8,7 +8,7 @@ import { submitPanel } from './submit.js';
 export function showHome(main) {
   document.title = 'freefree';
   const matrices = new Matrices();
-  const jobs = jobsPanel();
+  const jobs = jobsPanel({ onSucceeded: () => matrices.load() });
   const submit = submitPanel(matrices, (job) => jobs.added(job));
   clear(main,
     h('h1', { class: 'visually-hidden', text: 'freefree portal' }),

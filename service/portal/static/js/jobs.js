@@ -12,7 +12,8 @@ const MAX_STREAMS = 3;
 const REFRESH_MS = 5000;
 const PAGE = 25;
 
-export function jobsPanel() {
+/** onSucceeded(job): a job in the list has just succeeded (a reduce or liquid job stored new matrices). */
+export function jobsPanel({ onSucceeded } = {}) {
   const jobs = new Map();            // id -> JobStatus
   const order = [];                  // ids, newest first
   const streams = new Map();         // id -> AbortController
@@ -50,7 +51,9 @@ export function jobsPanel() {
 
   function update(job) {
     if (!jobs.has(job.id)) return;
+    const was = jobs.get(job.id).status;
     jobs.set(job.id, job);
+    if (job.status === 'succeeded' && was !== 'succeeded') onSucceeded?.(job);
     const old = body.querySelector(`tr[data-id="${CSS.escape(job.id)}"]`);
     if (old) old.replaceWith(row(job));
     if (!ACTIVE.has(job.status)) streams.get(job.id)?.abort();

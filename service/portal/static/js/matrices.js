@@ -140,6 +140,11 @@ export function matricesPanel(matrices) {
   h('strong', { text: 'Drop matrix files or a folder here' }), h('span', { text: ' or press to choose files' }),
   h('small', { id: 'upload-help',
     text: 'Matrix Market .mtx, NumPy .npy/.npz, Nastran .op4, and the CSV DOF table (grid,component,x,y,z)' }));
+  // a folder by keyboard too: its files keep their paths (vehicle/mass.npz), which the templates name
+  const folderInput = h('input', { type: 'file', multiple: true, webkitdirectory: true, id: 'upload-folder',
+    class: 'visually-hidden', tabindex: '-1', 'aria-hidden': 'true' });
+  const folderButton = h('button', { type: 'button', class: 'small', id: 'choose-folder', text: 'Choose a folder…',
+    onclick: () => folderInput.click() });
   const list = h('div', { id: 'matrix-list' });
 
   async function uploadAll(files) {
@@ -160,10 +165,12 @@ export function matricesPanel(matrices) {
     }
   }
 
-  input.addEventListener('change', () => {
-    uploadAll([...input.files].map((file) => ({ file, path: file.webkitRelativePath || file.name })));
-    input.value = '';
-  });
+  for (const picker of [input, folderInput]) {
+    picker.addEventListener('change', () => {
+      uploadAll([...picker.files].map((file) => ({ file, path: file.webkitRelativePath || file.name })));
+      picker.value = '';
+    });
+  }
   zone.addEventListener('click', () => input.click());
   zone.addEventListener('keydown', (e) => {
     if (e.key === 'Enter' || e.key === ' ') { e.preventDefault(); input.click(); }
@@ -189,5 +196,7 @@ export function matricesPanel(matrices) {
   });
 
   return h('section', { class: 'card', id: 'matrices', 'aria-labelledby': 'matrices-title' },
-    h('h2', { id: 'matrices-title', text: 'Matrices' }), zone, input, log, list);
+    h('h2', { id: 'matrices-title', text: 'Matrices' }), zone, input, folderInput,
+    h('p', { class: 'small' }, folderButton, h('span', { class: 'muted', text: ' (the example folders: beam/, vehicle/ and payload/)' })),
+    log, list);
 }

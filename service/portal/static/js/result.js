@@ -18,10 +18,13 @@ function value(v) {
   return String(v);
 }
 
-/** A square matrix over DOF components (K_rr and the like), rows and columns labelled. */
+/** A square matrix over DOF components (K_rr and the like), rows and columns labelled by `components`
+ * (the ERD components; 'xyz' for an inertia tensor). */
 export function componentMatrix(m, components, caption) {
   if (!Array.isArray(m)) return null;
-  const labels = components && components.length === m.length ? components.map(component) : m.map((_, i) => String(i + 1));
+  let labels = m.map((_, i) => String(i + 1));
+  if (components && components.length === m.length) labels = components.map(component);
+  else if (components === 'xyz' && m.length === 3) labels = ['x', 'y', 'z'];
   return h('table', { class: 'data matrix' }, h('caption', { text: caption }),
     h('thead', {}, h('tr', {}, h('td'), labels.map((l) => h('th', { scope: 'col', text: l })))),
     h('tbody', {}, m.map((row, i) => h('tr', {}, h('th', { scope: 'row', text: labels[i] }),
@@ -122,8 +125,8 @@ export function rigidBodyMass(rbm, components) {
   return h('div', { class: 'blocks' },
     componentMatrix(rbm.matrix, rbm.components || components, 'rigid-body mass X\'MX about the ERD point'),
     kv([['mass (x, y, z)', xyz(rbm.mass)], ['c.g. (x, y, z)', xyz(rbm.cg)]], 'rigid-body mass'),
-    rbm.inertia_about_point ? componentMatrix(rbm.inertia_about_point, null, 'inertia about the ERD point') : null,
-    rbm.inertia_about_cg ? componentMatrix(rbm.inertia_about_cg, null, 'inertia about the c.g.') : null);
+    rbm.inertia_about_point ? componentMatrix(rbm.inertia_about_point, 'xyz', 'inertia about the ERD point') : null,
+    rbm.inertia_about_cg ? componentMatrix(rbm.inertia_about_cg, 'xyz', 'inertia about the c.g.') : null);
 }
 
 export function liquidBlock(result) {
@@ -135,8 +138,8 @@ export function liquidBlock(result) {
     kv(scalars.map(([k, v]) => [k, value(v)]), 'liquid'),
     q.sloshing_frequencies_hz ? h('p', {}, h('strong', { text: 'Sloshing frequencies, tank held fixed: ' }),
       `${q.sloshing_frequencies_hz.map(hz).join(', ')} Hz`) : null,
-    componentMatrix(q.rigid_inertia_cg, null, 'rigid inertia about the c.g.'),
-    componentMatrix(q.potential_inertia_cg, null, 'potential-flow inertia about the c.g.'),
+    componentMatrix(q.rigid_inertia_cg, 'xyz', 'rigid inertia about the c.g.'),
+    componentMatrix(q.potential_inertia_cg, 'xyz', 'potential-flow inertia about the c.g.'),
     stored.length ? h('div', {}, h('h3', { text: 'Stored matrices' }), kv(stored, 'stored matrices')) : null);
 }
 
