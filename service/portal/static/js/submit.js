@@ -8,6 +8,17 @@ import { SpecForm } from './specform.js';
 
 const DRAFT = 'freefree.draft';
 
+/** A random UUID; crypto.randomUUID exists only in secure contexts (https, loopback), and the service may be
+ * reached over plain http on a LAN. */
+function newKey() {
+  if (crypto.randomUUID) return crypto.randomUUID();
+  const b = crypto.getRandomValues(new Uint8Array(16));
+  b[6] = (b[6] & 0x0f) | 0x40;
+  b[8] = (b[8] & 0x3f) | 0x80;
+  const hex = [...b].map((x) => x.toString(16).padStart(2, '0')).join('');
+  return `${hex.slice(0, 8)}-${hex.slice(8, 12)}-${hex.slice(12, 16)}-${hex.slice(16, 20)}-${hex.slice(20)}`;
+}
+
 export function submitPanel(matrices, onSubmitted) {
   const form = new SpecForm(matrices);
   const status = h('div', { id: 'submit-status', 'aria-live': 'polite' });
@@ -103,7 +114,7 @@ export function submitPanel(matrices, onSubmitted) {
       status.append(note('error', `${problems.length} field${problems.length > 1 ? 's need' : ' needs'} attention before the job can be sent.`));
       return;
     }
-    const key = retryKey || crypto.randomUUID();
+    const key = retryKey || newKey();
     send.disabled = true;
     try {
       const job = await api('/v1/jobs', { method: 'POST', json: form.spec, headers: { 'Idempotency-Key': key } });
