@@ -14,7 +14,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from jobs.settings import Settings
-from schemas.spec import JobSpec
+from schemas.spec import parse_spec_json
 from service.main import create_app
 from service.portal import STATIC
 
@@ -145,7 +145,7 @@ def test_templates_are_valid_specs():
     ids = {t["id"] for t in _index()}
     assert {"beam_benchmark_1", "beam_frf", "box_tank", "launcher"} <= ids
     for t in _index():
-        JobSpec.model_validate_json((TEMPLATES / t["file"]).read_text())
+        parse_spec_json((TEMPLATES / t["file"]).read_text())
 
 
 @pytest.mark.parametrize("name", ["beam_benchmark_1.json", "beam_frf.json"])
