@@ -155,12 +155,30 @@ def shell_mesh(nodes: np.ndarray, quads: np.ndarray, *, E: float, nu: float, t: 
                            description=f"shell mesh, {quads.shape[0]} quads, t = {t}")
 
 
-def box_shell(a: float, b: float, height: float, x: np.ndarray, y: np.ndarray, z: np.ndarray, *, E: float,
-              nu: float, t: float, rho: float, position: Sequence[float] = (0.0, 0.0, 0.0),
-              first_grid: int = 1) -> StructuralModel:
-    """A closed box of plates (bottom at ``position``, centred), meshed on the lines x (in -a/2..a/2), y and
-    z levels (0..height): the bottom and the lid on x-y, the four sides on x-z and y-z. Shared edge nodes are
-    one grid. Quads are oriented with outward normals."""
+def plate_mesh(a: float, b: float, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and quads of a flat a x b plate in the x-y plane (corner at the origin), nx x ny quads; node
+    i (ny + 1) + j at (x_i, y_j), normals along +z.
+
+    >>> nodes, quads = plate_mesh(1.0, 0.5, 2, 1)
+    >>> nodes.shape, quads.tolist()
+    ((6, 3), [[0, 2, 3, 1], [2, 4, 5, 3]])
+    """
+    X, Y = np.meshgrid(np.linspace(0, a, nx + 1), np.linspace(0, b, ny + 1), indexing="ij")
+    nodes = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    idx = np.arange(X.size).reshape(nx + 1, ny + 1)
+    i, j = (v.ravel() for v in np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"))
+    return nodes, np.column_stack([idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]])
+
+
+def box_shell_mesh(a: float, b: float, height: float, x: np.ndarray, y: np.ndarray, z: np.ndarray, *,
+                   position: Sequence[float] = (0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes (n x 3) and quads (F x 4, outward normals) of the closed box of :func:`box_shell`: the bottom and
+    the lid on the x-y lines, the four sides on x-z and y-z; shared edge nodes are one node.
+
+    >>> nodes, quads = box_shell_mesh(1.0, 1.0, 1.0, [-0.5, 0.5], [-0.5, 0.5], [0.0, 1.0])
+    >>> nodes.shape, quads.shape                      # a cube with one quad per face
+    ((8, 3), (6, 4))
+    """
     x, y, z = (np.asarray(v, dtype=float) for v in (x, y, z))
     for name, v, lo, hi in (("x", x, -a / 2, a / 2), ("y", y, -b / 2, b / 2), ("z", z, 0.0, height)):
         if v.size < 2 or np.any(np.diff(v) <= 0) or abs(v[0] - lo) > 1e-12 * (1 + abs(lo)) or \
@@ -193,8 +211,17 @@ def box_shell(a: float, b: float, height: float, x: np.ndarray, y: np.ndarray, z
     for s in (-1.0, 1.0):
         panel(x, z, lambda p, q, s=s: (p, s * b / 2, q), np.array([0, s, 0.0]))
         panel(y, z, lambda p, q, s=s: (s * a / 2, p, q), np.array([s, 0, 0.0]))
-    nodes = np.array(pts, dtype=float) + np.asarray(position, dtype=float)
-    return shell_mesh(nodes, np.array(quads), E=E, nu=nu, t=t, rho=rho, first_grid=first_grid)
+    return np.array(pts, dtype=float) + np.asarray(position, dtype=float), np.array(quads, dtype=np.int64)
 
 
-__all__ = ["element_matrices", "shell_mesh", "box_shell", "local_frame"]
+def box_shell(a: float, b: float, height: float, x: np.ndarray, y: np.ndarray, z: np.ndarray, *, E: float,
+              nu: float, t: float, rho: float, position: Sequence[float] = (0.0, 0.0, 0.0),
+              first_grid: int = 1) -> StructuralModel:
+    """A closed box of plates (bottom at ``position``, centred), meshed on the lines x (in -a/2..a/2), y and
+    z levels (0..height): the bottom and the lid on x-y, the four sides on x-z and y-z. Shared edge nodes are
+    one grid. Quads are oriented with outward normals (the mesh: :func:`box_shell_mesh`)."""
+    nodes, quads = box_shell_mesh(a, b, height, x, y, z, position=position)
+    return shell_mesh(nodes, quads, E=E, nu=nu, t=t, rho=rho, first_grid=first_grid)
+
+
+__all__ = ["element_matrices", "shell_mesh", "box_shell", "box_shell_mesh", "plate_mesh", "local_frame"]

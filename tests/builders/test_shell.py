@@ -2,9 +2,8 @@
 import numpy as np
 import pytest
 import scipy.linalg as la
-import scipy.sparse as sp
 
-from freefree.builders.shell import box_shell, element_matrices, shell_mesh
+from freefree.builders.shell import box_shell, element_matrices, plate_mesh, shell_mesh
 from freefree.erd import rigid_body_vectors
 from freefree.errors import InputError
 from freefree.modelcheck import free_free_frequencies
@@ -13,12 +12,7 @@ E, NU, RHO = 7.0e10, 0.3, 2700.0
 
 
 def plate(a, b, nx, ny, t, nu=NU):
-    x, y = np.linspace(0, a, nx + 1), np.linspace(0, b, ny + 1)
-    X, Y = np.meshgrid(x, y, indexing="ij")
-    nodes = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
-    idx = np.arange(X.size).reshape(nx + 1, ny + 1)
-    quads = np.array([[idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]]
-                      for i in range(nx) for j in range(ny)])
+    nodes, quads = plate_mesh(a, b, nx, ny)
     return shell_mesh(nodes, quads, E=E, nu=nu, t=t, rho=RHO), nodes
 
 
