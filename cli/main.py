@@ -9,16 +9,14 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
+import freefree
 from cli.report import write_plots, write_result
 from freefree.errors import InputError, SolverError
-from schemas.spec import spec_error_location
+from schemas.spec import spec_errors_message
 
 
 def _spec_error(exc: ValidationError) -> str:
-    first = exc.errors()[0]
-    where = ".".join(spec_error_location(first["loc"])) or "spec"
-    more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-    return f"spec {where}: {first['msg']}{more}"
+    return f"spec {spec_errors_message(exc.errors())}"
 
 
 def cmd_run(args) -> int:
@@ -190,6 +188,7 @@ def cmd_submit(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="freefree", description="ERD modal analysis of free-free models in gravity")
+    p.add_argument("--version", action="version", version=f"freefree {freefree.__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one job (analysis, reduce or liquid) locally")
     run.add_argument("spec", help="job spec JSON (matrix paths relative to its folder)")
@@ -220,17 +219,18 @@ def build_parser() -> argparse.ArgumentParser:
     val = sub.add_parser("validate", help="the paper's beam benchmarks, FE and semi-analytical, vs published")
     val.set_defaults(func=cmd_validate)
     srv = sub.add_parser("serve", help="the REST service (with no broker configured: also an embedded worker)")
-    srv.add_argument("--host", default="127.0.0.1")
-    srv.add_argument("--port", type=int, default=8000)
+    srv.add_argument("--host", default="127.0.0.1", help="address to bind (default: %(default)s; with no API "
+                     "keys configured only a loopback address is bound)")
+    srv.add_argument("--port", type=int, default=8000, help="port (default: %(default)s)")
     srv.add_argument("--data-dir", help="store directory (default: FREEFREE_DATA_DIR or ./data)")
     srv.add_argument("--concurrency", type=int, default=1, help="embedded worker processes (default 1)")
     srv.set_defaults(func=cmd_serve)
     wrk = sub.add_parser("worker", help="a Celery worker running jobs from the broker")
     wrk.add_argument("--data-dir", help="store directory shared with the API (default: FREEFREE_DATA_DIR)")
-    wrk.add_argument("--concurrency", type=int, default=1)
+    wrk.add_argument("--concurrency", type=int, default=1, help="pool processes (default: %(default)s)")
     wrk.add_argument("--pool", choices=["prefork", "solo"], default="prefork",
                      help="prefork (default) enforces time limits and survives a killed job")
-    wrk.add_argument("--loglevel", default="info")
+    wrk.add_argument("--loglevel", default="info", help="default: %(default)s")
     wrk.set_defaults(func=cmd_worker)
     mig = sub.add_parser("migrate-store", help="import a data directory of the file store (jobs/*.json, "
                          "matrices/, idempotency/) into the record database; safe to run again")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -146,10 +146,24 @@ def _one_storage(model: Model, named: dict[str, object]) -> Model:
                  fluid_blocks=model.fluid_blocks, modal_rigid=model.modal_rigid, labels=model.labels)
 
 
+def _symmetric(model: Model, key: str, A):
+    return checks.symmetric_input(A, model.labels.get(key, key), checks.MUST_BE_SYMMETRIC)
+
+
+def _symmetric_inputs(model: Model) -> Model:
+    """The model with K, M, the damping and every K^g but the followers' checked symmetric (round-off
+    removed: the symmetric solvers then serve every case without a follower load)."""
+    return replace(model, stiffness=_symmetric(model, "stiffness", model.stiffness),
+                   mass=_symmetric(model, "mass", model.mass),
+                   damping=None if model.damping is None else _symmetric(model, "damping", model.damping),
+                   geometric_stiffness={k: A if checks.is_follower(k) else _symmetric(model, f"geometric_stiffness.{k}", A)
+                                        for k, A in model.geometric_stiffness.items()})
+
+
 def prepare(model: Model, erd: ErdSettings) -> ErdModel:
     """Check inputs, build X_nr and the c-set, and ERD-transform every matrix once."""
     t0 = time.perf_counter()
-    model = _one_storage(model, _check_model(model))
+    model = _symmetric_inputs(_one_storage(model, _check_model(model)))
     comps = validate_components(erd.components)
     X = rigid_body_vectors(model.dofs, erd.point, comps)
     if model.modal_rigid is not None:         # CB modal coordinates that move under the rigid motions

@@ -8,7 +8,16 @@ import scipy.sparse as sp
 from .errors import InputError
 
 SYMMETRY_TOL = 1e-10        # max |A - A'| / max |A| accepted as symmetric
+INPUT_SYMMETRY_TOL = 1e-6   # an input that must be symmetric may differ from it by this much (round-off of
+                            # its writer, e.g. single-precision OP4), and is then used as (A + A') / 2
 DENSE_PSD_CHECK_MAX = 1000  # full eigenvalue check of the mass up to this size
+MUST_BE_SYMMETRIC = ("K, the mass, the damping and a dead-load K^g must be symmetric; only a follower K^g (a "
+                     "prestress named 'follower...') and K^cor (follower_correction) may be nonsymmetric")
+
+
+def is_follower(prestress: str) -> bool:
+    """A prestress whose load follows the deformation (a pressure): its K^g and K^cor may be nonsymmetric."""
+    return prestress.startswith("follower")
 
 
 def _max_abs(A) -> float:
@@ -49,13 +58,26 @@ def asymmetry(A) -> float:
     return _max_abs(A - A.T) / scale
 
 
+def symmetric_input(A, name: str, why: str):
+    """``A`` if symmetric, (A + A') / 2 if it differs from that by round-off (up to INPUT_SYMMETRY_TOL relative);
+    otherwise InputError naming the matrix, its asymmetry and ``why`` it must be symmetric."""
+    a = asymmetry(A)
+    if a > INPUT_SYMMETRY_TOL:
+        raise InputError(f"{name}: not symmetric (max |A - A'| / max |A| = {a:.2e}, more than {INPUT_SYMMETRY_TOL:g}); "
+                         f"{why}")
+    if a == 0.0:
+        return A
+    S = 0.5 * (A + A.T)
+    return S.tocsr() if sp.issparse(S) else np.asarray(S)
+
+
 def check_mass(M, name: str = "mass") -> None:
     """Symmetric and positive semi-definite (fully checked up to DENSE_PSD_CHECK_MAX DOF; beyond that
     by the necessary conditions m_ii >= 0 and m_ij^2 <= m_ii m_jj)."""
     a = asymmetry(M)
-    if a > SYMMETRY_TOL:
-        raise InputError(f"{name}: the mass matrix is not symmetric (max |M - M'| / max |M| = {a:.2e}); "
-                         "expected a symmetric mass matrix")
+    if a > INPUT_SYMMETRY_TOL:
+        raise InputError(f"{name}: the mass matrix is not symmetric (max |M - M'| / max |M| = {a:.2e}, more than "
+                         f"{INPUT_SYMMETRY_TOL:g}); expected a symmetric mass matrix")
     d = M.diagonal() if sp.issparse(M) else np.diag(M)
     scale = max(float(np.max(np.abs(d))), _max_abs(M), np.finfo(float).tiny)
     if np.any(d < -1e-12 * scale):

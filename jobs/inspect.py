@@ -57,8 +57,12 @@ def choose_format(fmt: Optional[str], filename: Optional[str]) -> str:
 
 
 # -- metadata (runs in the inspector process) -----------------------------------------------------------
-def _dense_scan(A) -> tuple[int, bool]:
-    """nnz and symmetry of a dense matrix, in row blocks (no full-size temporaries)."""
+SYMMETRIC = 1e-12     # max |A - A'| / max |A| up to which an upload is reported "symmetric"
+
+
+def _dense_scan(A) -> tuple[int, float]:
+    """nnz and asymmetry max |A - A'| / max |A| of a dense matrix (inf if not square), in row blocks (no
+    full-size temporaries)."""
     import numpy as np
     m, n = A.shape
     rows = max(1, _BLOCK_ENTRIES // max(n, 1))
@@ -69,35 +73,34 @@ def _dense_scan(A) -> tuple[int, bool]:
         if blk.size:
             scale = max(scale, float(np.max(np.abs(blk))))
     if m != n:
-        return nnz, False
+        return nnz, float("inf")
     if scale == 0.0:
-        return nnz, True
-    tol = 1e-12 * scale
-    for i in range(0, m, rows):
-        if float(np.max(np.abs(A[i:i + rows] - A[:, i:i + rows].T), initial=0.0)) > tol:
-            return nnz, False
-    return nnz, True
+        return nnz, 0.0
+    diff = max((float(np.max(np.abs(A[i:i + rows] - A[:, i:i + rows].T), initial=0.0)) for i in range(0, m, rows)),
+               default=0.0)
+    return nnz, diff / scale
 
 
-def _sparse_symmetric(A) -> bool:
+def _sparse_asymmetry(A) -> float:
     if A.shape[0] != A.shape[1]:
-        return False
+        return float("inf")
     A = A.tocsr()
     scale = abs(A).max() if A.nnz else 0.0
     if scale == 0:
-        return True
+        return 0.0
     D = (A - A.T).tocsr()
-    return (abs(D).max() if D.nnz else 0.0) <= 1e-12 * scale
+    return float(abs(D).max() if D.nnz else 0.0) / float(scale)
 
 
 def describe(A) -> dict:
     import scipy.sparse as sp
     if sp.issparse(A):
-        nnz, sym = int(A.nnz), _sparse_symmetric(A)
+        nnz, asym = int(A.nnz), _sparse_asymmetry(A)
     else:
-        nnz, sym = _dense_scan(A)
+        nnz, asym = _dense_scan(A)
     return {"kind": "matrix", "shape": [int(A.shape[0]), int(A.shape[1])], "nnz": nnz, "dtype": str(A.dtype),
-            "symmetric": bool(sym), "sparse": bool(sp.issparse(A))}
+            "symmetric": bool(asym <= SYMMETRIC), "asymmetry": asym if asym != float("inf") else None,
+            "sparse": bool(sp.issparse(A))}
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9_.+-]")

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Protocol
 
+from freefree.checks import INPUT_SYMMETRY_TOL, MUST_BE_SYMMETRIC, is_follower
 from freefree.dofsets import DofTable, describe_dof
 from freefree.errors import InputError
 from freefree.formats.drawing import read_drawing
@@ -40,6 +41,7 @@ class InputInfo:
     shape: tuple[int, int] = (0, 0)         # a matrix's
     n_dof: int = 0                          # a DOF table's rows
     names: tuple[str, ...] = ()             # the names it answers to (an OP4 matrix: its name)
+    asymmetry: Optional[float] = None       # a square matrix's max |A - A'| / max |A| (None: not known)
 
 
 class Catalog(Protocol):
@@ -71,7 +73,7 @@ class StoreCatalog:
             return InputInfo("dof_table", n_dof=int(meta["n_dof"]), names=names)
         if meta.get("kind") == "drawing":
             return InputInfo("drawing", names=names)
-        return InputInfo("matrix", shape=tuple(meta["shape"]), names=names)
+        return InputInfo("matrix", shape=tuple(meta["shape"]), names=names, asymmetry=meta.get("asymmetry"))
 
     def dof_table(self, where: str, ref: MatrixRef) -> DofTable:
         text = self.store.matrix_path(self._meta(where, ref)).read_bytes().decode("utf-8-sig", errors="replace")
@@ -140,6 +142,22 @@ def check_spec(spec: JobSpec, catalog: Catalog, max_frequencies: int) -> None:
             shapes[where] = info.shape
     check_dofs(spec, catalog)
     _check_shapes(shapes, n_dof)
+    _check_symmetry(spec, catalog)
+
+
+def _check_symmetry(spec: JobSpec, catalog: Catalog) -> None:
+    """K, M, the damping and every K^g but a follower's are symmetric within INPUT_SYMMETRY_TOL (the
+    asymmetry measured at upload; the core checks the same when it loads them)."""
+    for where, ref in spec.references().items():
+        part, key = split_reference_key(where)
+        if part == "frf" or not (key in ("stiffness", "mass", "damping") or
+                                 (key.startswith("geometric_stiffness.") and
+                                  not is_follower(key[len("geometric_stiffness."):]))):
+            continue
+        a = catalog.info(where, ref).asymmetry
+        if a is not None and a > INPUT_SYMMETRY_TOL:
+            raise PreflightError(f"{where}: not symmetric (max |A - A'| / max |A| = {a:.2e}, more than "
+                                 f"{INPUT_SYMMETRY_TOL:g}); {MUST_BE_SYMMETRIC}", "not_symmetric")
 
 
 def _check_shapes(shapes: dict[str, tuple[int, int]], n_dof: dict[str, int]) -> None:

@@ -11,7 +11,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from freefree.errors import InputError
-from schemas.spec import spec_error_location
+from schemas.spec import spec_error_location, spec_errors_message
 
 log = logging.getLogger("freefree.service")
 
@@ -71,6 +71,28 @@ def _where(err: dict) -> list[str]:
     return ["body", *spec_error_location(tuple(loc[1:]))] if loc[:1] == ["body"] else loc
 
 
+JSON_TYPES = ("application/json", "application/merge-patch+json")
+
+
+def _validation_message(request: Request, errors: list[dict]) -> str:
+    """What a 422 says: the spec's errors (unknown fields first, with the closest valid name), or, for a body
+    sent without a JSON content type, the header to send."""
+    if not errors:
+        return "invalid request"
+    body = [e for e in errors if tuple(e.get("loc", ()))[:1] == ("body",)]
+    sent = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if body and request.method in ("POST", "PUT", "PATCH") and sent not in JSON_TYPES \
+            and any(e.get("type") in ("model_attributes_type", "dict_type", "missing", "union_tag_invalid",
+                                      "invalid_job_type", "json_invalid") for e in body):
+        return (f"the body was sent as {sent or 'no content type'!r}, not JSON: send the job spec with the "
+                "header 'Content-Type: application/json'")
+    if len(body) == len(errors):
+        return spec_errors_message([{**e, "loc": tuple(e["loc"])[1:]} for e in body])
+    first = errors[0]
+    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    return f"{_loc(first)}: {first.get('msg')}{more}"
+
+
 def _loc(err: dict) -> str:
     return ".".join(p for p in _where(err) if p != "body") or "request"
 
@@ -87,11 +109,9 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
         errors = exc.errors()
-        first = errors[0] if errors else {"msg": "invalid request"}
-        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
         details = [{"loc": _where(e), "msg": str(e.get("msg", ""))} for e in errors]
-        return JSONResponse(_body("invalid_request", f"{_loc(first)}: {first.get('msg')}{more}",
-                                  details=details), status_code=422)
+        return JSONResponse(_body("invalid_request", _validation_message(request, errors), details=details),
+                            status_code=422)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):

@@ -6,6 +6,7 @@ import contextlib
 import logging
 from typing import Optional
 
+import freefree
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
@@ -91,7 +92,7 @@ def _openapi(app: FastAPI) -> dict:
 
 def create_app(settings: Optional[Settings] = None) -> FastAPI:
     settings = settings or get_settings()
-    app = FastAPI(title="freefree", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None,
+    app = FastAPI(title="freefree", version=freefree.__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Modal analysis of free-free launcher structural models: upload matrices, "
                               "submit job specs, fetch results. Errors are JSON {code, message}.")
     app.state.key_table = settings.key_table()           # sha256(key) -> principal

@@ -286,10 +286,15 @@ def _frf_cases(request: Request, st: Store, job_id: str, who: str, output: str) 
 
 @router.get("/{job_id}/frf/{output}.csv", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
             summary="one FRF curve as CSV (frequency, real, imag, magnitude, phase)")
-def frf_csv(job_id: str, output: str, request: Request, case: Optional[str] = Query(None, max_length=200),
+def frf_csv(job_id: str, output: str, request: Request,
+            case: Optional[str] = Query(None, max_length=200, description="the case (may be left out when only "
+                                        "one case has the output)"),
             who: str = Depends(principal), st: Store = Depends(store)):
     from freefree.frf import curves_csv
     found = _frf_cases(request, st, job_id, who, output)
+    if case is None and len(found) > 1:
+        raise ApiError(422, "case_required", f"job {job_id} has output {output!r} in {len(found)} cases; name one "
+                       f"with ?case= (cases: {[f[0]['name'] for f in found]})")
     pick = found[0] if case is None else next((f for f in found if f[0]["name"] == case), None)
     if pick is None:
         raise ApiError(404, "not_found", f"job {job_id}: no case {case!r} with output {output!r}; cases: "

@@ -19,8 +19,8 @@ from service.errors import ApiError, not_found, page_cursor
 
 router = APIRouter(prefix="/v1/matrices", tags=["matrices"])
 
-PUBLIC = ("id", "name", "format", "kind", "shape", "nnz", "dtype", "symmetric", "sparse", "sha256", "bytes",
-          "op4_name", "n_dof", "n_elements", "created_at")
+PUBLIC = ("id", "name", "format", "kind", "shape", "nnz", "dtype", "symmetric", "asymmetry", "sparse", "sha256",
+          "bytes", "op4_name", "n_dof", "n_elements", "created_at")
 
 
 class MatrixInfo(BaseModel):
@@ -32,6 +32,7 @@ class MatrixInfo(BaseModel):
     nnz: Optional[int] = None
     dtype: Optional[str] = None
     symmetric: Optional[bool] = None
+    asymmetry: Optional[float] = None
     sparse: Optional[bool] = None
     sha256: str
     bytes: int

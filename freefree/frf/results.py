@@ -166,17 +166,30 @@ def _nice_ticks(lo: float, hi: float, n: int = 6) -> list[float]:
     return ticks
 
 
+# the unit of each response quantity per unit force excitation, when the output names none
+DEFAULT_UNITS = {"displacement": "m/N", "velocity": "(m/s)/N", "acceleration": "(m/s^2)/N", "force": "N/N"}
+
+
+def response_label(quantity: str, unit: str = "") -> str:
+    """The name and unit of an output's response, e.g. ``|acceleration| [(m/s^2)/N]``. An output that adds
+    acceleration and displacement terms (an interface force recovered as M a + K x) is a force."""
+    terms = set(quantity.split("+")) if quantity else set()
+    name = "force" if {"acceleration", "displacement"} <= terms else (quantity or "response")
+    unit = unit or DEFAULT_UNITS.get(name, "")
+    return f"|{name}|" + (f" [{unit}]" if unit else "")
+
+
 def plot_svg(output_name: str, series: Sequence[tuple[str, np.ndarray, np.ndarray]], *, unit: str = "",
-             quantity: str = "", log_x: bool = False, width: int = 720, height: int = 420) -> str:
+             quantity: str = "", log_x: bool | None = None, width: int = 720, height: int = 420) -> str:
     """A self-contained SVG of |H(f)| for each (case_name, freqs_hz, magnitude): log magnitude axis (decade
-    ticks), linear (or log) frequency axis, labelled axes and a legend. No plotting library."""
-    ml, mr, mt, mb = 78, 170, 34, 52
-    pw, ph = width - ml - mr, height - mt - mb
+    ticks), a frequency axis that is logarithmic when the band spans a decade or more (or as ``log_x`` says),
+    the output's quantity and unit on the axis and in the title, and a legend below the plot with one row per
+    case (it never clips a long name). No plotting library."""
     fs, ms = [], []
     for _, f, m in series:
         f = np.asarray(f, dtype=float)
         m = np.asarray(m, dtype=float)
-        ok = np.isfinite(f) & np.isfinite(m) & (m > 0) & ((f > 0) if log_x else True)
+        ok = np.isfinite(f) & np.isfinite(m) & (m > 0) & (f > 0)
         fs.append(f[ok])
         ms.append(m[ok])
     allf = np.concatenate(fs) if fs else np.zeros(0)
@@ -186,11 +199,17 @@ def plot_svg(output_name: str, series: Sequence[tuple[str, np.ndarray, np.ndarra
     else:
         f_lo, f_hi = float(allf.min()), float(allf.max())
         if f_hi <= f_lo:
-            f_lo, f_hi = f_lo * 0.9 - 1e-9, f_hi * 1.1 + 1e-9
+            f_lo, f_hi = f_lo * 0.9, f_hi * 1.1
         d_lo = math.floor(math.log10(float(allm.min())))
         d_hi = math.ceil(math.log10(float(allm.max())))
         if d_hi <= d_lo:
             d_hi = d_lo + 1
+    if log_x is None:
+        log_x = f_hi / f_lo >= 10.0
+    ml, mr, mt, mb = 78, 24, 40, 52
+    legend_h = 18 * len(series) + 8
+    height = max(height, mt + mb + 200 + legend_h)
+    pw, ph = width - ml - mr, height - mt - mb - legend_h
 
     def fx(f):
         if log_x:
@@ -201,23 +220,24 @@ def plot_svg(output_name: str, series: Sequence[tuple[str, np.ndarray, np.ndarra
         return mt + ph * (1.0 - (np.log10(m) - d_lo) / (d_hi - d_lo))
 
     esc = html.escape
-    ylabel = f"|{quantity or 'response'}|" + (f" [{unit}]" if unit else "")
+    ylabel = response_label(quantity, unit)
+    title = f"{output_name}: {ylabel} per unit excitation"
     p = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
          f'viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="12">',
          f'<rect width="{width}" height="{height}" fill="white"/>',
-         f'<text x="{ml + pw / 2:.1f}" y="20" text-anchor="middle" font-size="14">{esc(output_name)}</text>']
+         f'<text x="{ml + pw / 2:.1f}" y="22" text-anchor="middle" font-size="14">{esc(title)}</text>']
     for d in range(d_lo, d_hi + 1):
         y = my(10.0 ** d)
         p.append(f'<line x1="{ml}" y1="{y:.1f}" x2="{ml + pw}" y2="{y:.1f}" stroke="#ddd"/>')
         p.append(f'<text x="{ml - 6}" y="{y + 4:.1f}" text-anchor="end">1e{d}</text>')
-    xt = ([10.0 ** k for k in range(math.floor(math.log10(f_lo)), math.ceil(math.log10(f_hi)) + 1)
-           if f_lo <= 10.0 ** k <= f_hi] if log_x else _nice_ticks(f_lo, f_hi))
+    xt = _log_ticks(f_lo, f_hi) if log_x else _nice_ticks(f_lo, f_hi)
     for t in xt:
         x = fx(t)
         p.append(f'<line x1="{x:.1f}" y1="{mt}" x2="{x:.1f}" y2="{mt + ph}" stroke="#eee"/>')
         p.append(f'<text x="{x:.1f}" y="{mt + ph + 16}" text-anchor="middle">{t:g}</text>')
     p.append(f'<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="black"/>')
-    p.append(f'<text x="{ml + pw / 2:.1f}" y="{height - 12}" text-anchor="middle">frequency [Hz]</text>')
+    p.append(f'<text x="{ml + pw / 2:.1f}" y="{mt + ph + 36}" text-anchor="middle">frequency [Hz]'
+             f'{" (log)" if log_x else ""}</text>')
     p.append(f'<text x="18" y="{mt + ph / 2:.1f}" text-anchor="middle" '
              f'transform="rotate(-90 18 {mt + ph / 2:.1f})">{esc(ylabel)}</text>')
     for k, ((case, _, _), f, m) in enumerate(zip(series, fs, ms)):
@@ -225,12 +245,18 @@ def plot_svg(output_name: str, series: Sequence[tuple[str, np.ndarray, np.ndarra
         if f.size:
             pts = " ".join(f"{x:.2f},{y:.2f}" for x, y in zip(fx(f), my(m)))
             p.append(f'<polyline points="{pts}" fill="none" stroke="{col}" stroke-width="1.5"/>')
-        ly = mt + 14 + 18 * k
-        p.append(f'<line x1="{ml + pw + 12}" y1="{ly}" x2="{ml + pw + 36}" y2="{ly}" stroke="{col}" '
-                 'stroke-width="2"/>')
-        p.append(f'<text x="{ml + pw + 42}" y="{ly + 4}">{esc(str(case))}</text>')
+        ly = mt + ph + mb + 4 + 18 * k
+        p.append(f'<line x1="{ml}" y1="{ly}" x2="{ml + 24}" y2="{ly}" stroke="{col}" stroke-width="2"/>')
+        p.append(f'<text x="{ml + 30}" y="{ly + 4}">{esc(str(case))}</text>')
     p.append("</svg>")
     return "\n".join(p)
+
+
+def _log_ticks(lo: float, hi: float) -> list[float]:
+    """1, 2, 5 times the powers of ten within [lo, hi] (just the powers when the band spans many decades)."""
+    steps = (1, 2, 5) if math.log10(hi / lo) < 3 else (1,)
+    return [m * 10.0 ** k for k in range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)
+            for m in steps if lo <= m * 10.0 ** k <= hi]
 
 
 def frf_block(freqs_hz: np.ndarray, curves: Sequence[dict], info: dict) -> dict:

@@ -9,12 +9,19 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import httpx
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-REDIS_HOST, REDIS_PORT, REDIS_DB = "127.0.0.1", 6379, int(os.environ.get("FREEFREE_TEST_REDIS_DB", "5"))
+# the Redis the service tests use: FREEFREE_TEST_REDIS_URL, else database FREEFREE_TEST_REDIS_DB (5) on
+# 127.0.0.1:6379. The tests mark the database as theirs and flush only a database that was empty or theirs.
+_URL = urlsplit(os.environ.get("FREEFREE_TEST_REDIS_URL")
+                or f"redis://127.0.0.1:6379/{os.environ.get('FREEFREE_TEST_REDIS_DB', '5')}")
+REDIS_HOST, REDIS_PORT = _URL.hostname or "127.0.0.1", _URL.port or 6379
+REDIS_DB = int((_URL.path or "/0").lstrip("/") or 0)
+MARKER = "freefree:tests-own-this-database"
 TERMINAL = ("succeeded", "failed", "cancelled")
 
 
@@ -90,7 +97,11 @@ def redis_env():
         pytest.skip(f"no Redis on {REDIS_HOST}:{REDIS_PORT}")
     import redis
     r = redis.Redis(host=REDIS_HOST, port=REDIS_PORT, db=REDIS_DB)
+    if r.dbsize() and not r.exists(MARKER):
+        pytest.exit(f"Redis database {REDIS_DB} on {REDIS_HOST}:{REDIS_PORT} holds {r.dbsize()} keys the tests did "
+                    "not write; point FREEFREE_TEST_REDIS_URL at an empty database (the tests flush it)", 3)
     r.flushdb()
+    r.set(MARKER, "1")
     yield {"broker_url": redis_url(), "queue": f"freefree-test-{uuid.uuid4().hex[:10]}"}
     r.flushdb()
 

@@ -20,7 +20,7 @@ from tests.service.test_listing import _pages
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(180)]
 
-RESULTS = ("result", "frf/tip_acc.csv", "frf/tip_acc.svg")
+RESULTS = ("result", "frf/tip_acc.csv?case=dead", "frf/tip_acc.svg")
 LONG_AGO = "2001-01-01T00:00:00.000000+00:00"
 
 
