@@ -1,6 +1,6 @@
 """Benchmark: nonsymmetric (follower-prestress) eigen solves, shift-invert on one LU against the baselines.
 
-1. The planar free-free beam of METHOD.md section 8 under a follower compression (K^g + K^cor), ERD point at
+1. The planar free-free beam of docs/method.md section 8 under a follower compression (K^g + K^cor), ERD point at
    s = 0, c-set at both ends, control on, 10 modes with their left modes (what a modal FRF needs), through
    freefree.analysis (the job code path): LAPACK ggev on the dense system (every pair: the solver before
    the shift-invert path existed, the baseline) against block Krylov-Schur shift-invert on the sparse LU.

@@ -1,4 +1,4 @@
-"""`freefree validate`: the paper's two beam benchmarks (METHOD.md section 8), FE and semi-analytical.
+"""`freefree validate`: the paper's two beam benchmarks (docs/method.md section 8), FE and semi-analytical.
 
 The FE beam (10 elements) is written to files with a job spec and run through the same code path as a
 job (jobs.runners.run_job); the semi-analytical Lagrange series comes from
@@ -22,7 +22,7 @@ from jobs.runners import run_job
 LENGTH, MU, EI, N_COMPRESSION, N_ELEMENTS = 1.0, 10.0, 1000.0, 2000.0, 10
 CSETS = {"ends": [[1, 2], [11, 2]], "clamped": [[1, 2], [1, 6]]}
 
-# METHOD.md section 8, benchmark 1, Hz, modes 1-8 (None: not published)
+# docs/method.md section 8, benchmark 1, Hz, modes 1-8 (None: not published)
 PUBLISHED = {
     ("ends", "unloaded", "semi-analytical"): [0, 0, 35.61, 98.16, 192.42, 318.09, 475.17, 663.66],
     ("ends", "dead", "semi-analytical"): [7.84, 0, 31.88, 95.30, 189.95, 315.81, 473.02, 661.60],

@@ -1,4 +1,4 @@
-"""The paper's box tank (METHOD.md section 8): rigid walls and flexible 1 mm aluminium shell walls.
+"""The paper's box tank (docs/method.md section 8): rigid walls and flexible 1 mm aluminium shell walls.
 
 Closed box 0.2 x 0.2 x 0.25 m, water (1000 kg/m^3) to 0.2 m, g = 9.81 m/s^2, ERD point in the middle of the
 bottom, the bottom rim as the c-set (freefree.builders.box_tank):

@@ -3,10 +3,10 @@
 This is the code path every job takes (CLI, worker, validation suite, benchmarks):
 
 1. :func:`prepare` checks the matrices, builds X_nr about the ERD point, checks the c-set, and
-   ERD-transforms each matrix once (METHOD.md section 4): Mtilde, Ktilde of the elastic K and of each
+   ERD-transforms each matrix once (docs/method.md section 4): Mtilde, Ktilde of the elastic K and of each
    prestress matrix (the transformation is linear, so a case's Ktilde is the sum of transformed parts).
 2. :func:`analyse_case` sums the case's stiffness, reports the residual forces ||K X_nr|| and moments
-   X'KX, controls the pendulum modes (METHOD.md section 5) and solves the lowest modes.
+   X'KX, controls the pendulum modes (docs/method.md section 5) and solves the lowest modes.
 """
 from __future__ import annotations
 

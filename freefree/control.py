@@ -1,4 +1,4 @@
-"""Pendulum-mode control (METHOD.md section 5).
+"""Pendulum-mode control (docs/method.md section 5).
 
 The rigid-body modes of the ERD system are q = {I_rr; phi_mr} with
 

@@ -1,4 +1,4 @@
-"""DOF tables and DOF sets (METHOD.md section 2).
+"""DOF tables and DOF sets (docs/method.md section 2).
 
 A model's DOF table lists, in matrix order, every degree of freedom of the n-set as
 (grid, component, x, y, z): components 1-3 are translations, 4-6 rotations, and (x, y, z) are the

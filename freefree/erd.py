@@ -1,4 +1,4 @@
-"""Explicit rigid DOF (ERD): rigid-body vectors X_nr, rigid-body mass, ERD transformation (METHOD.md 3-4).
+"""Explicit rigid DOF (ERD): rigid-body vectors X_nr, rigid-body mass, ERD transformation (docs/method.md 3-4).
 
 Absolute displacement = rigid motion of the ERD point + flexible motion relative to the rigid reference
 frame (RRF):
@@ -60,7 +60,7 @@ def rigid_transfer(point: Sequence[float], components: Sequence[int] = (1, 2, 3,
 
 def rigid_body_vectors(dofs: DofTable, point: Sequence[float],
                        components: Sequence[int] = (1, 2, 3, 4, 5, 6)) -> sp.csr_matrix:
-    """Geometric rigid-body vectors X_nr (N x R) about the ERD point p0 (METHOD.md section 3).
+    """Geometric rigid-body vectors X_nr (N x R) about the ERD point p0 (docs/method.md section 3).
 
     For a DOF of a grid at p, r = p - p0: a unit translation j moves translation j by 1; a unit rotation
     theta moves the translations by theta x r,
@@ -128,7 +128,7 @@ class RigidBodyMass:
 
 
 def rigid_body_mass(M, X: sp.csr_matrix, components: Sequence[int]) -> RigidBodyMass:
-    """X'MX (METHOD.md section 4) of an absolute-coordinate mass matrix, with mass, c.g. and inertia."""
+    """X'MX (docs/method.md section 4) of an absolute-coordinate mass matrix, with mass, c.g. and inertia."""
     MX = M @ X
     rbm = X.T @ MX
     return rigid_body_mass_properties(rbm.toarray() if sp.issparse(rbm) else np.asarray(rbm), components)
@@ -234,7 +234,7 @@ class Bordered:
 
 
 def erd_transform(A, X: sp.csr_matrix, m_rows: np.ndarray) -> Bordered:
-    """T' A T with the c-set deleted (METHOD.md section 4), for a dense or sparse A in absolute form.
+    """T' A T with the c-set deleted (docs/method.md section 4), for a dense or sparse A in absolute form.
 
         A_rr = X'AX,  A_rm = (X'A)_m,  A_mr = (AX)_m,  A_mm = A[m, m]
 

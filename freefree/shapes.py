@@ -1,7 +1,7 @@
 """Mode shapes at every grid: the absolute shapes xbar = T q of a case's first modes, as one compact array.
 
 For modes q (R + M rows: the ERD rigid coordinates x_r, then the m-set), the absolute displacement of every
-n-set DOF is (METHOD.md section 4)
+n-set DOF is (docs/method.md section 4)
 
     xbar = T q = X_nr x_r + x_n        (x_c = 0)
 

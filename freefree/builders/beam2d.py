@@ -1,8 +1,8 @@
-"""Planar Euler-Bernoulli beam along x, bending in the x-y plane (METHOD.md sections 6 and 8).
+"""Planar Euler-Bernoulli beam along x, bending in the x-y plane (docs/method.md sections 6 and 8).
 
 DOF per node: translation y (component 2) and rotation about z (component 6). Element matrices for
 length l, mass per length mu, bending stiffness EI and axial force N (N > 0 in compression,
-METHOD.md section 6), DOF order (y1, th1, y2, th2):
+docs/method.md section 6), DOF order (y1, th1, y2, th2):
 
   M_e   = mu l / 420 [[156, 22l, 54, -13l], [22l, 4l^2, 13l, -3l^2], [54, 13l, 156, -22l], [-13l, -3l^2, -22l, 4l^2]]
   K_e   = EI / l^3 [[12, 6l, -12, 6l], [6l, 4l^2, -6l, 2l^2], [-12, -6l, 12, -6l], [6l, 2l^2, -6l, 4l^2]]
@@ -44,7 +44,7 @@ def element_stiffness(l: float, EI: float) -> np.ndarray:
 
 
 def element_geometric_stiffness(l: float, compression: float) -> np.ndarray:
-    """K^g of METHOD.md section 6 for axial force N = ``compression`` (> 0 compresses)."""
+    """K^g of docs/method.md section 6 for axial force N = ``compression`` (> 0 compresses)."""
     return -compression / (30.0 * l) * np.array([
         [36, 3 * l, -36, 3 * l],
         [3 * l, 4 * l * l, -3 * l, -l * l],
@@ -53,7 +53,7 @@ def element_geometric_stiffness(l: float, compression: float) -> np.ndarray:
 
 
 def element_follower_correction(compression: float) -> np.ndarray:
-    """K^cor of METHOD.md section 6: with K^g it removes the residual forces of a rigid rotation."""
+    """K^cor of docs/method.md section 6: with K^g it removes the residual forces of a rigid rotation."""
     k = np.zeros((4, 4))
     k[0, 1] = -compression
     k[2, 3] = compression

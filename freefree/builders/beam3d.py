@@ -1,7 +1,7 @@
-"""3D Euler-Bernoulli frame (beam) along a polyline, 6 DOF per node (METHOD.md sections 2, 3 and 6).
+"""3D Euler-Bernoulli frame (beam) along a polyline, 6 DOF per node (docs/method.md sections 2, 3 and 6).
 
 Consecutive nodes are joined by two-node elements. DOF per node: components 1..6 of the basic frame
-(translations x, y, z, rotations about x, y, z), so the DOF table fits METHOD.md section 2 directly.
+(translations x, y, z, rotations about x, y, z), so the DOF table fits docs/method.md section 2 directly.
 
 Element frame. For an element from p1 to p2 of length l the local x axis is e1 = (p2 - p1) / l; the local
 y axis e2 is the ``orientation`` vector v with its e1 part removed, normalised; e3 = e1 x e2. The
@@ -10,12 +10,12 @@ transformation is T = diag(Lambda, Lambda, Lambda, Lambda). Local DOF order per 
 (u, v, w, theta_x, theta_y, theta_z). Element matrices in the basic frame: T' k_local T.
 
 Local element matrices (mu = mass per length, rho_J = rotary (polar) inertia per length, N = axial force,
-N > 0 in compression as in METHOD.md section 6):
+N > 0 in compression as in docs/method.md section 6):
 
 - axial (u1, u2):              K = EA / l [[1, -1], [-1, 1]],   M = mu l / 6 [[2, 1], [1, 2]]
 - torsion (theta_x1, theta_x2): K = GJ / l [[1, -1], [-1, 1]],   M = rho_J l / 6 [[2, 1], [1, 2]]
 - bending in x-y (v1, theta_z1, v2, theta_z2), theta_z = dv/dx, with EI = E Iz: the planar matrices of
-  :mod:`freefree.builders.beam2d` (METHOD.md section 6),
+  :mod:`freefree.builders.beam2d` (docs/method.md section 6),
       M   = mu l / 420 [[156, 22l, 54, -13l], [22l, 4l^2, 13l, -3l^2], [54, 13l, 156, -22l], [-13l, -3l^2, -22l, 4l^2]]
       K   = EI / l^3 [[12, 6l, -12, 6l], [6l, 4l^2, -6l, 2l^2], [-12, -6l, 12, -6l], [6l, 2l^2, -6l, 4l^2]]
       K^g = -N / (30 l) [[36, 3l, -36, 3l], [3l, 4l^2, -3l, -l^2], [-36, -3l, 36, -3l], [3l, -l^2, -3l, 4l^2]]

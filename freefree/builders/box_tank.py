@@ -1,4 +1,4 @@
-"""The paper's box tank (METHOD.md section 8), with rigid or flexible walls, free-free in gravity.
+"""The paper's box tank (docs/method.md section 8), with rigid or flexible walls, free-free in gravity.
 
 Closed box 0.2 x 0.2 x 0.25 m, water (1000 kg/m^3) to 0.2 m, walls 1 mm aluminium (E = 7.0e10 N/m^2,
 nu = 0.3, 2700 kg/m^3), g = 9.81 m/s^2, ERD point in the middle of the bottom wall, the bottom wall's rim as

@@ -18,7 +18,7 @@ engine station with no mass on it N equals the thrust (a nozzle below the engine
 N is piecewise constant between nodes. Masses may be given per node, or per element (each element's mass is
 split half to each of its nodes; N_e is then the element-average of the exact linear N(z) of a uniform
 element, and sum_e N_e l_e = int N dz exactly). For a stick in dead loads the ERD rigid-rotation term of the
-beam K^g is alpha = -int N dz (METHOD.md section 6) and
+beam K^g is alpha = -int N dz (docs/method.md section 6) and
 
     int N dz = a sum_j m_j z_j - T z_T - sum_k F_k z_k = m a (z_cg - z_thrust)   (no F_k)
 

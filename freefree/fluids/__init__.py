@@ -1,4 +1,4 @@
-"""Liquid with a free surface in a closed tank, in a gravity field g along -z (METHOD.md section 7).
+"""Liquid with a free surface in a closed tank, in a gravity field g along -z (docs/method.md section 7).
 
 Couplings: (1) a rigid tank on one structural grid (:func:`rigid_tank_liquid`, derived first, in
 :mod:`~freefree.fluids.liquid`); (2) a tank whose wall moves with the cross-sections of a beam along z

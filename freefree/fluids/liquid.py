@@ -58,7 +58,7 @@ theta_x and theta_y, alpha_xy = 0 for gravity along z, and (theta_x, theta_z) = 
 
 ERD point elsewhere (ERD form)
 ------------------------------
-Linear rigid vectors X_nr (METHOD.md 3) cannot make X'KX depend on where the rotation axis is (X about
+Linear rigid vectors X_nr (docs/method.md 3) cannot make X'KX depend on where the rotation axis is (X about
 another point is X A, a congruence): the exact potential under a finite rotation about the ERD point p0
 is K_rot(c.g. - p0), not K_rot(c.g. - x_G). So when p0 != x_G the difference
 

@@ -1,6 +1,6 @@
 """Frequency response of ERD systems: grids, damping, force excitation, modal and direct solves, outputs.
 
-Notation of METHOD.md. The ERD system has the unknowns q = {x_r; x_m} (R + M of them); absolute motion is
+Notation of docs/method.md. The ERD system has the unknowns q = {x_r; x_m} (R + M of them); absolute motion is
 recovered through T (x_c = 0):
 
     xbar_n = X_nr x_r + x_n,      Ftilde = T' F = {X'F; F_m}

@@ -1,7 +1,7 @@
 """Semi-analytical (potential-flow series) solution of a free-free rigid box tank in gravity, lateral plane.
 
 An independent reference for the finite-element liquid of :mod:`freefree.fluids` on the paper's box tank
-(METHOD.md sections 7-8): the same physics, solved with the exact harmonic functions of the rectangular tank
+(docs/method.md sections 7-8): the same physics, solved with the exact harmonic functions of the rectangular tank
 instead of a mesh.
 
 Tank of width a along x and b along y, liquid depth h, density rho, gravity g along -z; origin (the ERD point)
@@ -32,7 +32,7 @@ the tank). With T = rho/2 int |grad Phi|^2 dV and Green's identity, the liquid's
 to which the walls add m_w, m_w z_w and I_w.
 
 Potential energy. The gravity potential of the liquid in the tank rotated by theta, to second order
-(METHOD.md section 7; volume conserved, so int eta = 0):
+(docs/method.md section 7; volume conserved, so int eta = 0):
 
     V = rho g / 2 int eta^2 dA - rho g theta int xi eta dA - 1/2 m g (h/2) theta^2
 

@@ -1,6 +1,6 @@
 """Semi-analytical (Lagrange / Rayleigh-Ritz sine series) solution of the planar free-free beam benchmarks.
 
-METHOD.md section 8. Beam of length l, mass per length mu, bending stiffness beta = EI, uniform dead axial force N
+docs/method.md section 8. Beam of length l, mass per length mu, bending stiffness beta = EI, uniform dead axial force N
 (signed: N < 0 in compression; the benchmarks use N = -2000 N), ERD point at s = 0. With k_n = n pi / l,
 
     u(s) = sum_{n=1..K} A_n sin(k_n s)          (relative to the RRF)
@@ -160,7 +160,7 @@ def control_stiffness_series(*, length, mu, EI, axial_force, cset, n_terms) -> f
 
 def beam_series(*, length=1.0, mu=10.0, EI=1000.0, axial_force=0.0, cset="ends", control=False,
                 n_terms=120, n_modes=8) -> SeriesResult:
-    """Eigenvalues of the sine-series beam model of METHOD.md section 8 (see the module docstring).
+    """Eigenvalues of the sine-series beam model of docs/method.md section 8 (see the module docstring).
 
     axial_force N is signed (negative = compression); cset "ends" is benchmark 1 (spring on theta), "clamped"
     benchmark 2 (spring on Psi = theta + u'(0)). With control=True the spring C comes from

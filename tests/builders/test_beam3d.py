@@ -1,8 +1,8 @@
 """Tests of the 3D Euler-Bernoulli frame builder, each against an independent reference.
 
-References: geometric rigid-body vectors of METHOD.md section 3 (built here, not by the library),
+References: geometric rigid-body vectors of docs/method.md section 3 (built here, not by the library),
 Euler-Bernoulli / rod / shaft closed forms, the line-mass inertia integrals, the K^g residual moment
--N L of METHOD.md section 6, the Euler buckling load of a cantilever and the planar beam of beam2d.
+-N L of docs/method.md section 6, the Euler buckling load of a cantilever and the planar beam of beam2d.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def skew(r):
 
 
 def rigid_vectors(node_xyz, p0):
-    """X_nr (6 n_nodes x 6) of METHOD.md section 3 for grids at node_xyz, ERD point p0."""
+    """X_nr (6 n_nodes x 6) of docs/method.md section 3 for grids at node_xyz, ERD point p0."""
     blocks = []
     for p in np.asarray(node_xyz, dtype=float):
         r = p - np.asarray(p0, dtype=float)

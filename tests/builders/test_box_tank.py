@@ -1,5 +1,5 @@
 """The paper's box tank with flexible 1 mm aluminium walls (shell quads, coupling (3)) against the same tank
-with rigid walls (coupling (1)), METHOD.md section 8's K_rr, and physics checks (issue 5)."""
+with rigid walls (coupling (1)), docs/method.md section 8's K_rr, and physics checks (issue 5)."""
 import numpy as np
 import pytest
 

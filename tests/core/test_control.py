@@ -1,4 +1,4 @@
-"""Pendulum-mode control: force vs strain-energy method, and the closed forms of METHOD.md 6 and 8."""
+"""Pendulum-mode control: force vs strain-energy method, and the closed forms of docs/method.md 6 and 8."""
 import numpy as np
 import pytest
 

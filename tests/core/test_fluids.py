@@ -51,7 +51,7 @@ def cylinder():
 
 @pytest.fixture(scope="module")
 def paper_tank():
-    """METHOD.md 8 box tank with rigid walls: the liquid (coarse mesh) and the wall mass as a rigid body."""
+    """docs/method.md 8 box tank with rigid walls: the liquid (coarse mesh) and the wall mass as a rigid body."""
     liquid = rigid_tank_liquid("box", (0.2, 0.2, 0.25), 0.2, RHO, G, n=8)
     wall = 2700 * 0.001 * (2 * 0.2 * 0.2 + 4 * 0.2 * 0.25)
     return liquid, rigid_tank(liquid, wall, (0, 0, 0.125), (0.02, 0.02, 0.02))

@@ -23,7 +23,7 @@ def rel(a, b):
 
 
 def beam_case(compression=2000.0, control=True, prestress=("dead",)):
-    """The paper's beam (METHOD.md 8) as an ERD system: (ErdModel, beam, controlled K, EigenSolution)."""
+    """The paper's beam (docs/method.md 8) as an ERD system: (ErdModel, beam, controlled K, EigenSolution)."""
     b = planar_beam(n_elements=10, length=1.0, mass_per_length=10.0, EI=1000.0, compression=compression)
     em = prepare(Model(b.dofs, b.mass, b.stiffness, {"dead": b.geometric_stiffness["dead"]}),
                  ErdSettings((0, 0, 0), (2, 6), ENDS))

@@ -64,7 +64,7 @@ def test_benchmark_1_over_http_matches_freefree_run(make_client, redis_worker, b
     assert remote.keys() == local.keys() == {"unloaded", "dead", "dead-controlled"}
     for name in local:
         np.testing.assert_allclose(remote[name], local[name], rtol=1e-9, atol=1e-9)
-    # the paper's controlled FE frequencies (METHOD.md section 8)
+    # the paper's controlled FE frequencies (docs/method.md section 8)
     np.testing.assert_allclose(remote["dead-controlled"][2:4], [31.88, 95.74], atol=0.01)
     listed = c.get("/v1/jobs").json()
     assert listed["jobs"][0]["id"] == job["id"] and listed["total"] >= 1

@@ -1,4 +1,4 @@
-"""The paper's beam benchmarks through the job code path (METHOD.md section 8)."""
+"""The paper's beam benchmarks through the job code path (docs/method.md section 8)."""
 import numpy as np
 import pytest
 

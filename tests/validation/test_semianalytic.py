@@ -1,4 +1,4 @@
-"""Semi-analytical sine-series beam benchmarks (METHOD.md section 8)."""
+"""Semi-analytical sine-series beam benchmarks (docs/method.md section 8)."""
 import doctest
 
 import numpy as np

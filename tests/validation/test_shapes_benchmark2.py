@@ -1,7 +1,7 @@
 """Benchmark 2's picture as numbers: with local sensing (the c-set clamps the beam's end s = 0 to the RRF)
 the controlled rotational rigid-body mode is not a rigid rotation of the beam. The beam bends so that the
 dead compression N does no work on it; its deformation relative to the chord, u(s) / theta, is compared with
-the semi-analytical sine series' null mode (the controlled spring C from root finding, METHOD.md section 8),
+the semi-analytical sine series' null mode (the controlled spring C from root finding, docs/method.md section 8),
 read from the mode-shape download ``freefree run`` writes."""
 import json
 import subprocess
