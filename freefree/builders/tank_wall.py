@@ -1,5 +1,5 @@
 """Prestress of a shell tank wall in flight: K^g_dead of the inertia and hydrostatic loads at n g, K^g_follower
-and K^cor of the ullage pressure (METHOD.md sections 1 and 6; the element's K^g: :mod:`freefree.builders.shell_kg`).
+and K^cor of the ullage pressure (docs/method.md sections 1 and 6; the element's K^g: :mod:`freefree.builders.shell_kg`).
 
 Loads (apparent gravity a = n g along -z, as in :mod:`freefree.fluids`)
 -----------------------------------------------------------------------
