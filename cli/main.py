@@ -140,7 +140,8 @@ def cmd_nastran_cb(args) -> int:
     """A Nastran EXTSEOUT CB model (OP4 + .asm/.pch) as freefree files, checked, with its substructure entry."""
     import json
 
-    from freefree.formats.nastran import read_extseout_cb
+    from freefree.formats.drawing import write_drawing
+    from freefree.formats.nastran import read_bulk, read_extseout_cb
     from freefree.modelcheck import check_cb
     from jobs.runners import to_json_ready
     from jobs.stored import cb_files, substructure_entry
@@ -148,6 +149,10 @@ def cmd_nastran_cb(args) -> int:
     cb, dofs = read_extseout_cb(args.op4, args.bulk, stiffness=args.stiffness, mass=args.mass,
                                 reference_point=tuple(args.point), name=args.name or Path(args.op4).stem)
     files = cb_files(cb, folder)
+    drawing = read_bulk(args.bulk).drawing()          # where the bulk data has element cards
+    if drawing is not None:
+        files["drawing"] = folder / "drawing.csv"
+        write_drawing(files["drawing"], drawing)
     refs = {k: {"path": _relative(p, folder.resolve().parent)} for k, p in files.items()}
     entry = substructure_entry({"name": cb.name, "form": "cb", "n_boundary": cb.n_boundary}, refs)
     report = {"substructure_spec": entry, "cb": cb.summary(), "check": check_cb(cb),

@@ -43,6 +43,7 @@ import scipy.sparse as sp
 
 from ..dofsets import DofTable
 from ..errors import InputError
+from .drawing import Drawing
 
 _SHORT_EXP = re.compile(r"^([+-]?(?:\d+\.?\d*|\.\d+))([+-]\d+)$")
 
@@ -216,6 +217,7 @@ class BulkData:
     aset: list = field(default_factory=list)       # (id, [components])
     bset: list = field(default_factory=list)
     qset: list = field(default_factory=list)       # ids
+    elements: list = field(default_factory=list)   # grid ids of each element card (for drawing)
     sources: list = field(default_factory=list)
     _resolved: dict = field(default_factory=dict)
 
@@ -247,6 +249,10 @@ class BulkData:
         self._resolved[cid] = co
         return co
 
+    def drawing(self) -> Drawing | None:
+        """The element cards' grids as a drawing (None without element cards)."""
+        return Drawing.of(self.elements) if self.elements else None
+
     def position(self, gid: int) -> np.ndarray:
         if gid not in self.grids:
             raise InputError(f"grid {gid} has no GRID card in {', '.join(self.sources)}")
@@ -259,8 +265,29 @@ class BulkData:
         return self.coord(cd, f"GRID {gid} CD").axes_at(self.position(gid))
 
 
+# element cards whose grids a viewer draws: (first grid field, last grid field), 1-based data fields; a blank
+# grid field (a grounded spring, a triangle's missing corner) ends the list
+ELEMENT_GRIDS = {"CBAR": (3, 4), "CBEAM": (3, 4), "CROD": (3, 4), "CTUBE": (3, 4), "CBUSH": (3, 4),
+                 "CONROD": (2, 3), "RBAR": (2, 3), "CELAS1": (3, 3), "CELAS2": (3, 3), "CQUAD4": (3, 6),
+                 "CQUAD8": (3, 6), "CQUADR": (3, 6), "CSHEAR": (3, 6), "CTRIA3": (3, 5), "CTRIA6": (3, 5),
+                 "CTRIAR": (3, 5)}
+_SPRING_SECOND = {"CELAS1": 5, "CELAS2": 5}        # G2 of a spring sits after its component field
+
+
+def _element_grids(card: Card, where: str) -> list[int]:
+    first, last = ELEMENT_GRIDS[card.name]
+    fields = list(range(first, last + 1)) + ([_SPRING_SECOND[card.name]] if card.name in _SPRING_SECOND else [])
+    ids = []
+    for k in fields:
+        if not card.get(k).strip():
+            break
+        ids.append(parse_int(card.get(k), where))
+    return ids
+
+
 def read_bulk(paths: Iterable) -> BulkData:
-    """Read GRID, CORD2R/C/S, SPOINT, EXTRN, ASET/ASET1, BSET/BSET1 and QSET1 cards from the files."""
+    """Read GRID, CORD2R/C/S, SPOINT, EXTRN, ASET/ASET1, BSET/BSET1 and QSET1 cards from the files, and the
+    grids of the element cards in :data:`ELEMENT_GRIDS` (RBE2: lines from its independent grid)."""
     bd = BulkData()
     if isinstance(paths, (str, Path)):
         paths = [paths]
@@ -306,6 +333,14 @@ def read_bulk(paths: Iterable) -> BulkData:
                     target.append((gid, comps))
             elif card.name == "QSET1":
                 bd.qset.extend(_id_list(card.fields[1:], w))
+            elif card.name in ELEMENT_GRIDS:
+                ids = _element_grids(card, w)
+                if len(ids) >= 2:
+                    bd.elements.append(ids)
+            elif card.name == "RBE2":
+                gn = parse_int(card.get(2), w)
+                gms = [f for f in card.fields[3:] if f.strip().isdigit() or f.strip().upper() == "THRU"]
+                bd.elements += [[gn, gm] for gm in _id_list(gms, w)]
     return bd
 
 

@@ -94,6 +94,22 @@ def test_reader_handles_free_small_and_large_fields(tmp_path):
         extseout_dofs(bd, n_expected=15)
 
 
+def test_element_cards_become_the_drawing(tmp_path):
+    f = tmp_path / "e.blk"
+    f.write_text(
+        "CBAR,10,1,1,2,0.,1.,0.\n"
+        "CQUAD4        20       2       2       3       4       5\n"
+        "CTRIA3,21,2,3,4,6\n"
+        "CELAS2,30,1.+6,5,1,,\n"                         # a grounded spring: no line
+        "CELAS1,31,7,5,1,6,1\n"
+        "RBE2,40,1,123456,7,8,THRU,9,1.-6\n")
+    bd = read_bulk([f])
+    assert bd.elements == [[1, 2], [2, 3, 4, 5], [3, 4, 6], [5, 6], [1, 7], [1, 8], [1, 9]]
+    assert bd.drawing().edges().tolist() == [[1, 2], [1, 7], [1, 8], [1, 9], [2, 3], [2, 5], [3, 4], [3, 6],
+                                             [4, 5], [4, 6], [5, 6]]
+    assert read_bulk([path("inboard.asm"), path("inboard.pch")]).drawing() is None   # EXTSEOUT: grids only
+
+
 def test_reader_errors_name_the_card(tmp_path):
     f = tmp_path / "bad.asm"
     f.write_text("GRID           1       0     abc      0.      0.\n")
