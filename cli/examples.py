@@ -10,6 +10,10 @@ assembles them, controls the pendulum modes and recovers the payload interface l
 the paper's four prestress cases, controlled: K, K + K^g_dead, K + K^g_follower + K^cor (the tanks' ullage
 pressure) and all together (nonsymmetric: modal superposition on the right and left modes). ``payload_reduce.json`` is the
 reduce-and-check job of the payload alone.
+
+The box tank (``write_box_tank_job``) as an analysis job: the paper's tank with water, its flexible 1 mm walls
+as shell quads (their drawing beside the matrices), free (the two pendulum modes unstable) and controlled, with
+the first modes' shapes at every grid (``eigen.shapes``) for the portal's viewer.
 """
 from __future__ import annotations
 
@@ -98,4 +102,40 @@ def write_launcher_job(folder: Path, fluid_mesh: int = 3) -> dict[str, Path]:
     return paths
 
 
-__all__ = ["write_launcher_job", "LAUNCHER_CASES"]
+BOX_TANK_CASES = [("free", False), ("controlled", True)]
+
+
+def write_box_tank_job(folder: Path, n: int = 6, walls: str = "flexible", shape_modes: int = 8) -> Path:
+    """Write the box tank's matrices (``box_tank/``: DOF table, mass, stiffness, the ERD-form stiffness of the
+    flexible walls' hydrostatic load, the walls' drawing) and its analysis spec ``box_tank.json`` (cases "free"
+    and "controlled", the first ``shape_modes`` mode shapes) into ``folder``; return the spec's path. ``n``:
+    elements across the tank (liquid and walls); ``walls``: "flexible" (shell walls) or "rigid" (one grid)."""
+    from freefree.builders.box_tank import flexible_box_tank, rigid_box_tank
+    tank = flexible_box_tank(n=n) if walls == "flexible" else rigid_box_tank(n=n)
+    data = folder / "box_tank"
+    data.mkdir(parents=True, exist_ok=True)
+    m = tank.model
+    write_dof_table(data / "dofs.csv", m.dofs)
+    model = {"dof_table": {"path": "box_tank/dofs.csv"}}
+    for key, A in (("mass", m.mass), ("stiffness", m.stiffness), ("erd_stiffness", m.erd_stiffness)):
+        if A is not None:
+            model[key] = _save_npz(data / f"{key}.npz", A)
+    if tank.structure.drawing is not None:
+        write_drawing(data / "drawing.csv", tank.structure.drawing)
+        model["drawing"] = {"path": "box_tank/drawing.csv"}
+    model["fluid_set"] = [list(map(int, d)) for d in m.fluid_set]
+    spec = {
+        "name": f"box tank: water, {'flexible 1 mm' if walls == 'flexible' else 'rigid'} walls",
+        "model": model,
+        "erd": {"point": [float(v) for v in tank.erd.point], "components": list(tank.erd.components),
+                "cset": [list(map(int, d)) for d in tank.erd.cset]},
+        "control": {"enabled": True, "method": "force"},
+        "eigen": {"n_modes": max(12, shape_modes), "shapes": {"modes": shape_modes}},
+        "cases": [{"name": name, "prestress": [], "control": c} for name, c in BOX_TANK_CASES],
+    }
+    path = folder / "box_tank.json"
+    path.write_text(json.dumps(spec, indent=1) + "\n")
+    return path
+
+
+__all__ = ["write_launcher_job", "write_box_tank_job", "LAUNCHER_CASES", "BOX_TANK_CASES"]

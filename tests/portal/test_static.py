@@ -143,7 +143,7 @@ def _index() -> list[dict]:
 
 def test_templates_are_valid_specs():
     ids = {t["id"] for t in _index()}
-    assert {"beam_benchmark_1", "beam_frf", "box_tank", "launcher"} <= ids
+    assert {"beam_benchmark_1", "beam_frf", "box_tank", "box_tank_analysis", "launcher"} <= ids
     for t in _index():
         parse_spec_json((TEMPLATES / t["file"]).read_text())
 
@@ -158,6 +158,14 @@ def test_launcher_templates_are_what_freefree_example_writes(tmp_path):
                    capture_output=True, timeout=300)
     for name in ("launcher.json", "launcher_prestress.json"):
         assert json.loads((TEMPLATES / name).read_text()) == json.loads((tmp_path / name).read_text()), name
+
+
+def test_box_tank_analysis_template_is_what_freefree_example_writes(tmp_path):
+    subprocess.run([sys.executable, "-m", "cli.main", "example", "box_tank", str(tmp_path)], check=True, cwd=REPO,
+                   capture_output=True, timeout=300)
+    template = json.loads((TEMPLATES / "box_tank_analysis.json").read_text())
+    assert template == json.loads((tmp_path / "box_tank.json").read_text())
+    assert template["eigen"]["shapes"]["modes"] == 8 and "drawing" in template["model"]
 
 
 def test_box_tank_template_is_the_papers_tank():
