@@ -23,7 +23,7 @@ function value(v) {
 export function componentMatrix(m, components, caption) {
   if (!Array.isArray(m)) return null;
   let labels = m.map((_, i) => String(i + 1));
-  if (components && components.length === m.length) labels = components.map(component);
+  if (Array.isArray(components) && components.length === m.length) labels = components.map(component);
   else if (components === 'xyz' && m.length === 3) labels = ['x', 'y', 'z'];
   return h('table', { class: 'data matrix' }, h('caption', { text: caption }),
     h('thead', {}, h('tr', {}, h('td'), labels.map((l) => h('th', { scope: 'col', text: l })))),
