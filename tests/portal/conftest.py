@@ -62,7 +62,10 @@ def browser(tmp_path_factory):
     downloads = tmp_path_factory.mktemp("downloads")
     opts = Options()
     opts.binary_location = str(CHROMIUM)
+    # WebGL (the mode-shape viewer) without a GPU: Chromium's software renderer, SwiftShader, which it now
+    # uses only when asked (otherwise a deprecation warning, and later no WebGL at all)
     for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu",
+                "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
                 "--window-size=1366,900", "--lang=en-GB", "--no-first-run", "--disable-extensions"):
         opts.add_argument(arg)
     opts.add_experimental_option("prefs", {"download.default_directory": str(downloads),

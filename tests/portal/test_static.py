@@ -75,7 +75,9 @@ def test_portal_pages_are_one_local_page_with_a_strict_policy(client, path):
 
 
 def _imports(text: str) -> list[str]:
-    return re.findall(r"""^\s*import\s+(?:[^'"]*?\s+from\s+)?['"]([^'"]+)['"]""", text, flags=re.M)
+    """The modules a script imports: static imports at the start of a line, and dynamic import('...')."""
+    static = re.findall(r"""^\s*import\s+(?:[^'"]*?\s+from\s+)?['"]([^'"]+)['"]""", text, flags=re.M)
+    return static + re.findall(r"""\bimport\(\s*['"]([^'"]+)['"]\s*\)""", text)
 
 
 def test_every_module_import_resolves_and_is_served(client):
@@ -92,8 +94,11 @@ def test_every_module_import_resolves_and_is_served(client):
             assert spec.startswith("."), f"{url} imports {spec!r}: only relative imports of local files"
             todo.append(urljoin(url, spec))
     names = {Path(u).name for u in seen}
-    assert {"main.js", "frf.js", "uPlot.esm.js", "specform.js", "events.js"} <= names
-    assert names >= {p.name for p in (STATIC / "js").glob("*.js")}, "a module no page imports"
+    assert {"main.js", "frf.js", "uPlot.esm.js", "specform.js", "events.js", "viewer.js", "three.module.js",
+            "three.core.js", "OrbitControls.js"} <= names
+    paths = {u.removeprefix("/assets/") for u in seen}
+    ours = {str(p.relative_to(STATIC)) for p in (STATIC / "js").rglob("*.js")}
+    assert ours <= paths, f"modules no page imports: {sorted(ours - paths)}"
 
 
 @pytest.mark.parametrize("path,asset", [("/docs", "swagger-ui-bundle.js"), ("/redoc", "redoc.standalone.js")])
@@ -112,10 +117,10 @@ def test_api_docs_are_served_from_local_files(client, path, asset):
 
 def test_vendored_files_come_with_their_licences():
     vendor = STATIC / "vendor"
-    for lib in ("uplot", "swagger-ui", "redoc"):
+    for lib in ("uplot", "swagger-ui", "redoc", "three"):
         assert (vendor / lib / "LICENSE").is_file(), lib
     versions = (vendor / "VERSIONS").read_text()
-    assert "uplot" in versions and "swagger-ui-dist" in versions and "redoc" in versions
+    assert "uplot" in versions and "swagger-ui-dist" in versions and "redoc" in versions and "three" in versions
 
 
 def test_auth_endpoint_says_whether_a_key_is_needed(client, tmp_path):

@@ -1,11 +1,13 @@
 // A job's page (/jobs/{id}): status and progress, live from the job's event stream; when it succeeded,
-// its result: downloads, per case the eigen, control, residual and solver blocks, the FRF plots.
+// its result: downloads, per case the eigen, control, residual and solver blocks, the mode shapes in 3D,
+// the FRF plots.
 
 import { api, download, jobPath } from './api.js';
 import { clear, h, note, scrollTable } from './dom.js';
 import { ACTIVE, followJob } from './events.js';
 import { duration, when } from './format.js';
 import { frfSection, outputsOf } from './frf.js';
+import { modeShapesSection } from './modeshapes.js';
 import {
   caseSummary, controlBlock, eigenTable, erdBlock, kv, liquidBlock, otherFields, provenanceBlock,
   residualBlock, rigidBodyMass, solverBlock,
@@ -38,11 +40,15 @@ function casePanel(c, components) {
 export function renderResult(el, result, jobId) {
   const components = result.erd?.components;
   const frf = outputsOf(result);
-  const sections = [];
+  const shapes = modeShapesSection(result);
+  const sections = shapes ? [shapes] : [];
   clear(el,
     h('div', { class: 'downloads', id: 'downloads' }, h('span', { text: 'Download: ' }),
       h('button', { type: 'button', id: 'download-json', text: 'Result JSON',
         onclick: () => download(jobPath(jobId, '/result'), `${jobId}.json`).catch((e) => el.prepend(note('error', e.message))) }),
+      (result.cases || []).filter((c) => c.shapes?.download).map((c) => h('button', {
+        type: 'button', class: 'small', dataset: { shapes: c.name }, text: `Mode shapes ${c.name} (binary)`,
+        onclick: () => download(c.shapes.download, `${c.name}.shapes.bin`).catch((e) => el.prepend(note('error', e.message))) })),
       [...frf.keys()].map((name) => h('a', { href: `#frf-${name}`, class: 'small', text: `FRF ${name} (CSV, SVG below)` }))),
     result.liquid ? h('section', { class: 'card' }, h('h2', { text: 'Liquid' }), liquidBlock(result)) : null,
     result.erd || result.rigid_body_mass ? h('section', { class: 'card two' },
@@ -50,6 +56,7 @@ export function renderResult(el, result, jobId) {
       h('div', {}, h('h2', { text: 'Rigid-body mass' }), scrollTable(rigidBodyMass(result.rigid_body_mass, components), 'rigid-body mass'))) : null,
     result.cases?.length ? h('section', { class: 'card', id: 'cases' }, h('h2', { text: 'Cases' }),
       tabs(result.cases.map((c) => ({ label: c.name, panel: casePanel(c, components) })), 'cases')) : null,
+    shapes,
     frf.size ? h('section', { class: 'card', id: 'frf' }, h('h2', { text: 'Frequency response' }),
       [...frf.entries()].map(([name, series]) => {
         const s = frfSection(jobId, name, series, result.comparison?.outputs?.find((o) => o.name === name));
