@@ -219,11 +219,11 @@ export class ModeView {
     this.controls.update();
   }
 
-  /** Draw the mode at `scale` (the scale slider times the animation's phase); an animation frame
-   * (`frame`) is skipped while the view is scrolled out of sight. */
-  draw(scale, frame = false) {
+  /** Draw the mode at `scale` (the scale slider times the animation's phase); a frame of the animation
+   * (`animating`) is skipped while the view is scrolled out of sight. */
+  draw(scale, animating = false) {
     this.scale = scale;
-    if (!this.model?.values || (frame && !this.visible)) return;
+    if (!this.model?.values || (animating && !this.visible)) return;
     this.model.move(scale);
     this.render();
   }

@@ -22,7 +22,7 @@ export function createViewer(root, { cases, erdPoint, load }) {
   let playing = false;
   let phase = Math.PI / 2;       // full deflection when paused before it ever played
   let last = null;
-  let frame = 0;
+  let request = 0;             // the pending animation frame
 
   const play = h('button', { type: 'button', id: 'shapes-play', 'aria-pressed': 'false', text: 'Play' });
   const scale = h('input', { type: 'range', id: 'shapes-scale', min: '0', max: '5', step: '0.1', value: '1' });
@@ -43,25 +43,25 @@ export function createViewer(root, { cases, erdPoint, load }) {
   const amplitude = () => Number(scale.value) * Math.sin(phase);
   const shown = () => views.filter((v) => !v.panel.el.hidden && v.view);
 
-  function drawAll(frame = false) {
+  function drawAll(animating = false) {
     const a = amplitude();
-    shown().forEach((v) => v.view.draw(a, frame));
+    shown().forEach((v) => v.view.draw(a, animating));
   }
 
   function tick(now) {
     if (last !== null) phase = (phase + ((now - last) / 1000) * ((2 * Math.PI) / PERIOD)) % (2 * Math.PI);
     last = now;
     drawAll(true);
-    frame = requestAnimationFrame(tick);
+    request = requestAnimationFrame(tick);
   }
 
   function setPlaying(on) {
     playing = on;
     play.textContent = on ? 'Pause' : 'Play';
     play.setAttribute('aria-pressed', String(on));
-    cancelAnimationFrame(frame);
+    cancelAnimationFrame(request);
     last = null;
-    if (on) frame = requestAnimationFrame(tick);
+    if (on) request = requestAnimationFrame(tick);
     else drawAll();
   }
 
@@ -143,7 +143,7 @@ export function createViewer(root, { cases, erdPoint, load }) {
 
   return {
     close() {
-      cancelAnimationFrame(frame);
+      cancelAnimationFrame(request);
       views.forEach((v) => v.view?.dispose());
     },
   };
