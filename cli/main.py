@@ -12,7 +12,7 @@ from pydantic import ValidationError
 import freefree
 from cli.report import write_plots, write_result
 from freefree.errors import InputError, SolverError
-from schemas.spec import spec_errors_message
+from schemas.spec_errors import spec_errors_message
 
 
 def _spec_error(exc: ValidationError) -> str:

@@ -11,7 +11,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from freefree.errors import InputError
-from schemas.spec import spec_error_location, spec_errors_message
+from schemas.spec_errors import spec_error_location, spec_errors_message
 
 log = logging.getLogger("freefree.service")
 
