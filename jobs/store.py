@@ -10,8 +10,9 @@ Layout under the data directory::
 
 A job record reads as a dict (the keys of the former JSON record, plus ``chunks`` and ``runner``). Every
 change of a record is one transaction that reads the row with the database's write lock and writes it
-back when the change's condition on the status and attempt holds (:meth:`Store.change_job`), so a redelivered task, a cancel racing a finish, two reapers or two
-submissions with one Idempotency-Key end in one consistent record. Unknown or malformed ids read as None.
+back when the change's condition on the status and attempt holds (:meth:`Store.change_job`), so a
+redelivered task, a cancel racing a finish, two reapers or two submissions with one Idempotency-Key end in
+one consistent record. Unknown or malformed ids read as None. The result files: :mod:`jobs.files`.
 """
 from __future__ import annotations
 
@@ -19,9 +20,7 @@ import contextlib
 import hashlib
 import json
 import os
-import re
 import shutil
-import tempfile
 import time
 import uuid
 from dataclasses import dataclass
@@ -36,47 +35,17 @@ from jobs import tables as t
 from jobs.beat import BEAT_SQL
 from jobs.clock import ago, now, parse_time
 from jobs.db import Database, database, default_url
+from jobs.files import ID_RE, ResultFiles, atomic_write_bytes, atomic_write_json, valid_id
 from jobs.paging import Cursor
 from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
 
 __all__ = ["ACTIVE", "TERMINAL", "ID_RE", "Store", "now", "ago", "parse_time", "new_id", "valid_id",
            "atomic_write_bytes", "atomic_write_json", "Change", "Changed", "ChunkDone", "Claim", "chunk_progress"]
 
-ID_RE = re.compile(r"^(mat|job)_[0-9a-f]{32}$")
 
 
 def new_id(kind: str) -> str:
     return f"{kind}_{uuid.uuid4().hex}"
-
-
-def valid_id(id_: str, kind: str) -> bool:
-    return bool(ID_RE.match(id_ or "")) and id_.startswith(kind + "_")
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_json(path: Path, obj: Any) -> None:
-    atomic_write_bytes(path, json.dumps(obj, indent=1, allow_nan=False).encode("utf-8"))
-
-
-def _read_json(path: Path) -> Optional[dict]:
-    try:
-        return json.loads(path.read_text("utf-8"))
-    except (FileNotFoundError, NotADirectoryError):
-        return None
 
 
 # -- record <-> row ---------------------------------------------------------------------------------
@@ -202,7 +171,7 @@ def runner_dead(runner: Optional[str], host: str) -> bool:
     return state in ("Z", "X")
 
 
-class Store:
+class Store(ResultFiles):
     """Records in the database at ``database_url`` (default: SQLite file in ``data_dir``), bytes in files
     under ``data_dir``."""
 
@@ -582,55 +551,6 @@ class Store:
         with self.db.reading() as conn:
             return [dict(r._mapping) for r in conn.execute(
                 select(t.attempts).where(t.attempts.c.job_id == jid).order_by(t.attempts.c.attempt))]
-
-    # -- results ---------------------------------------------------------------------------------
-    def put_result(self, jid: str, result: dict) -> None:
-        atomic_write_json(self.results / f"{jid}.json", result)
-
-    def _partial_path(self, jid: str, chunk: int) -> Path:
-        return self.results / f"{jid}.chunk{int(chunk)}.json"
-
-    def put_partial(self, jid: str, chunk: int, result: dict) -> None:
-        """The partial result of one chunk of a job's frequency response."""
-        atomic_write_json(self._partial_path(jid, chunk), result)
-
-    def get_partial(self, jid: str, chunk: int) -> Optional[dict]:
-        return _read_json(self._partial_path(jid, chunk))
-
-    def remove_result_files(self, jid: str, chunks_of: Optional[int] = None) -> None:
-        """Delete a job's result and the partial results of its ``chunks_of`` chunks (by name: no listing of
-        the results folder)."""
-        (self.results / f"{jid}.json").unlink(missing_ok=True)
-        for i in range(int(chunks_of or 0)):
-            self._partial_path(jid, i).unlink(missing_ok=True)
-        self.drop_shapes(jid)
-
-    def drop_partials(self, jid: str) -> None:
-        for p in self.results.glob(f"{jid}.chunk*.json"):
-            p.unlink(missing_ok=True)
-
-    def put_shapes(self, jid: str, case_index: int, blob: bytes) -> None:
-        """The mode-shape download of case ``case_index`` of a job (:mod:`freefree.shapes`)."""
-        atomic_write_bytes(self.results / f"{jid}.shapes" / f"case{int(case_index)}.bin", blob)
-
-    def shapes_path(self, jid: str, case_index: int) -> Optional[Path]:
-        if not valid_id(jid, "job"):
-            return None
-        p = self.results / f"{jid}.shapes" / f"case{int(case_index)}.bin"
-        return p if p.is_file() else None
-
-    def drop_shapes(self, jid: str) -> None:
-        shutil.rmtree(self.results / f"{jid}.shapes", ignore_errors=True)
-
-    def result_path(self, jid: str) -> Optional[Path]:
-        if not valid_id(jid, "job"):
-            return None
-        p = self.results / f"{jid}.json"
-        return p if p.is_file() else None
-
-    def get_result(self, jid: str) -> Optional[dict]:
-        p = self.result_path(jid)
-        return _read_json(p) if p else None
 
     # -- idempotency -----------------------------------------------------------------------------
     def import_idempotency(self, owner: str, key_sha256: str, job_id: str, spec_sha256: str) -> bool:
