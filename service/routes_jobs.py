@@ -342,6 +342,8 @@ def get_shapes(job_id: str, request: Request, case: Optional[str] = Query(None, 
 def cancel_job(job_id: str, who: str = Depends(principal), st: Store = Depends(store)):
     _owned(st, job_id, who)
     rec = lifecycle.cancel(st, job_id)
+    if rec is None:                             # its record went (retention) between the two reads
+        raise not_found("job", job_id)
     if rec["status"] in (JobState.SUCCEEDED.value, JobState.FAILED.value):
         raise ApiError(409, "already_finished", f"job {job_id} has {rec['status']} already")
     return public(rec)
