@@ -100,8 +100,11 @@ def block(n_dof: int, modes: int) -> None:
     from threadpoolctl import threadpool_limits
     from freefree.analysis import CaseSpec, EigenSettings
     s, Kc, em = follower_block(n_dof)
-    settings = EigenSettings(n_modes=modes, method="lanczos")
-    t_ff, r_ff = timed_case(em, CaseSpec("follower", ["follower", "follower_correction"], False), settings)
+    # an eigen-only job asks for the right modes only (left modes come with a modal FRF); both are measured
+    settings = EigenSettings(n_modes=modes, method="lanczos", left_vectors=False)
+    follower = CaseSpec("follower", ["follower", "follower_correction"], False)
+    t_ff, r_ff = timed_case(em, follower, settings)
+    t_left, _ = timed_case(em, follower, EigenSettings(n_modes=modes, method="lanczos", left_vectors=True))
     t_sym, r_sym = timed_case(em, CaseSpec("dead", ["follower"], False), settings)
     sigma = r_ff["solver"]["shift"]
     A = (s.K + s.KG + Kc).tocsc()
@@ -119,6 +122,8 @@ def block(n_dof: int, modes: int) -> None:
     print(f"| scipy eigs(K + K^g + K^cor, M, sigma), untransformed (baseline) | {t_sp:.2f} | 1.0 |")
     print(f"| freefree, follower case ({r_ff['solver']['backend']} LU, block Krylov-Schur, right modes) | "
           f"{t_ff:.2f} | {t_sp / t_ff:.2f} |")
+    print(f"| freefree, follower case with its left modes too (a modal FRF's need) | {t_left:.2f} | "
+          f"{t_sp / t_left:.2f} |")
     print(f"| freefree, the same model's symmetric case (K + K^g) | {t_sym:.2f} | {t_sp / t_sym:.2f} |")
     print(f"follower / symmetric time: {t_ff / t_sym:.2f}; elastic eigenvalues against eigs: max relative "
           f"difference {diff:.1e}")
