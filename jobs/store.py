@@ -34,7 +34,7 @@ from sqlalchemy.exc import IntegrityError
 
 from jobs import tables as t
 from jobs.beat import BEAT_SQL
-from jobs.clock import ago, now, parse_time
+from jobs.clock import ago, now, parse_time, shift
 from jobs.db import Database, database, default_url
 from jobs.paging import Cursor
 from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
@@ -81,7 +81,9 @@ def _read_json(path: Path) -> Optional[dict]:
 
 # -- record <-> row ---------------------------------------------------------------------------------
 _PLAIN = ("id", "owner", "status", "name", "created_at", "started_at", "finished_at", "heartbeat_at",
-          "attempts", "runner", "outbox", "sent_at", "expired_at")
+          "attempts", "runner", "outbox", "sent_at", "expired_at",
+          "notify_state", "notify_due_at", "notify_since", "notify_claim")
+NOTIFY_PENDING, NOTIFY_DELIVERED, NOTIFY_GIVEN_UP = "pending", "delivered", "given_up"
 
 
 def _record(row, chunk_rows: Iterable) -> dict:
@@ -100,6 +102,21 @@ def _record(row, chunk_rows: Iterable) -> dict:
                          "dispatched_at": row.chunks_dispatched_at}
     rec["joining"] = bool(row.joining)
     return rec
+
+
+def _notifications(conn: Connection, jid: str) -> list[dict]:
+    """The delivery attempts of a job's webhook, first first."""
+    c = t.notifications.c
+    return [{"attempt": r.attempt, "at": r.at, "status_code": r.status_code, "error": r.error}
+            for r in conn.execute(select(t.notifications).where(c.job_id == jid).order_by(c.attempt))]
+
+
+def _arm_notification(old: dict, new: dict) -> None:
+    """A job whose spec names ``notify`` and that ends now owes its webhook: pending, due at once. Set in
+    the write that ends the job, so that a crash after the commit cannot lose it."""
+    if old["status"] not in TERMINAL and new["status"] in TERMINAL and (new.get("spec") or {}).get("notify"):
+        t0 = now()
+        new.update(notify_state=NOTIFY_PENDING, notify_due_at=t0, notify_since=t0, notify_claim=None)
 
 
 def _row(rec: dict) -> dict:
@@ -337,11 +354,14 @@ class Store:
             return None
         chunk_rows = conn.execute(select(t.chunks).where(t.chunks.c.job_id == jid)).all() \
             if row.chunks_of is not None else ()
-        return _record(row, chunk_rows)
+        rec = _record(row, chunk_rows)
+        rec["notifications"] = _notifications(conn, jid) if row.notify_state is not None else []
+        return rec
 
     def _write(self, conn: Connection, old: dict, new: dict) -> None:
         """Write ``new`` over ``old`` (read in this transaction): the row, its chunk states, attempts and
-        the owner's counts."""
+        the owner's counts; a job that ends owes its webhook from this write on (``new`` says so)."""
+        _arm_notification(old, new)
         conn.execute(update(t.jobs).where(t.jobs.c.id == old["id"])
                      .values(**_row(new), version=t.jobs.c.version + 1))
         if old["status"] != new["status"]:
@@ -500,6 +520,46 @@ class Store:
         with self.db.reading() as conn:
             return list(conn.execute(q).scalars())
 
+    # -- webhooks (jobs.webhooks) -------------------------------------------------------------------
+    def notifications_due(self, limit: int = 100) -> list[str]:
+        """Jobs whose webhook is pending and due (never tried, a retry whose backoff passed, or a claim whose
+        deliverer died), oldest due first."""
+        c = t.jobs.c
+        with self.db.reading() as conn:
+            return list(conn.execute(select(c.id).where(c.notify_state == NOTIFY_PENDING, c.notify_due_at <= now())
+                                     .order_by(c.notify_due_at).limit(limit)).scalars())
+
+    def claim_notification(self, jid: str, lease_seconds: float) -> Optional[str]:
+        """Take the job's due webhook for one delivery (a conditional UPDATE: of two sweepers exactly one
+        gets it): a token, or None when it is not due or another took it. The claim lasts ``lease_seconds``
+        (longer than a delivery can take); a deliverer that died leaves it due again after that."""
+        token, c = uuid.uuid4().hex, t.jobs.c
+        with self.db.writing() as conn:
+            t0 = now()
+            n = conn.execute(update(t.jobs).where(c.id == jid, c.notify_state == NOTIFY_PENDING,
+                                                  c.notify_due_at <= t0)
+                             .values(notify_claim=token, notify_due_at=shift(t0, lease_seconds))).rowcount
+        return token if n == 1 else None
+
+    def record_notification(self, jid: str, token: str, *, status_code: Optional[int], error: Optional[str],
+                            delivered: bool, retry_at: Optional[str]) -> Optional[int]:
+        """Record one delivery attempt of the claim ``token``: delivered, due again at ``retry_at``, or (neither)
+        given up. Return the attempt's number; None when the claim was lost (nothing recorded)."""
+        c = t.jobs.c
+        with self.db.writing() as conn:
+            held = conn.execute(select(c.notify_claim).where(c.id == jid).with_for_update()).scalar()
+            if held != token:
+                return None
+            n = int(conn.execute(select(func.coalesce(func.max(t.notifications.c.attempt), 0))
+                                 .where(t.notifications.c.job_id == jid)).scalar()) + 1
+            conn.execute(insert(t.notifications).values(job_id=jid, attempt=n, at=now(), status_code=status_code,
+                                                        error=error))
+            state = NOTIFY_DELIVERED if delivered else NOTIFY_PENDING if retry_at else NOTIFY_GIVEN_UP
+            conn.execute(update(t.jobs).where(c.id == jid, c.notify_claim == token).values(
+                notify_state=state, notify_due_at=retry_at if state == NOTIFY_PENDING else None,
+                notify_claim=None, version=c.version + 1))
+            return n
+
     def running_jobs(self) -> list[dict]:
         """Every running job (the sweeper's work; the status index: finished jobs cost nothing)."""
         with self.db.reading() as conn:
@@ -571,6 +631,8 @@ class Store:
                                 .limit(limit).offset(offset)).all()
             recs = [_record(r, conn.execute(select(t.chunks).where(t.chunks.c.job_id == r.id)).all()
                             if r.chunks_of is not None else ()) for r in rows]
+            for r, rec in zip(rows, recs):
+                rec["notifications"] = _notifications(conn, r.id) if r.notify_state is not None else []
         return recs, total
 
     def active_jobs(self, owner: str) -> int:

@@ -33,12 +33,29 @@ jobs = Table(
     Column("joining", Boolean, nullable=False),
     Column("version", Integer, nullable=False),           # +1 at every write (long-poll change test)
     Column("expired_at", TIME),                           # retention: its result files deleted (jobs.retention)
+    # the webhook (spec.notify) of a job that ended: pending (due at notify_due_at, taken by the delivery
+    # holding notify_claim until then), delivered, or given_up; set in the transaction that ends the job
+    Column("notify_state", String(12)),
+    Column("notify_due_at", TIME),
+    Column("notify_since", TIME),
+    Column("notify_claim", String(40)),
     Index("ix_jobs_owner_created", "owner", "created_at", "id"),
     Index("ix_jobs_owner_status_created", "owner", "status", "created_at", "id"),
     Index("ix_jobs_status_heartbeat", "status", "heartbeat_at"),
     Index("ix_jobs_status_outbox_sent", "status", "outbox", "sent_at"),
     # retention: finished jobs not expired yet by finish time, expired ones by expiry time (range reads)
     Index("ix_jobs_expiry", "expired_at", "finished_at"),
+    Index("ix_jobs_notify_due", "notify_state", "notify_due_at"),
+)
+
+# each delivery attempt of a job's webhook: its HTTP status, or the error that kept it from one
+notifications = Table(
+    "job_notifications", metadata,
+    Column("job_id", String(40), ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True),
+    Column("attempt", Integer, primary_key=True),
+    Column("at", TIME, nullable=False),
+    Column("status_code", Integer),
+    Column("error", Text),
 )
 
 chunks = Table(
