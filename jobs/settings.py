@@ -77,6 +77,16 @@ class Settings(BaseSettings):
                                             "as many again before its record goes; uploaded matrices older "
                                             "than this that no live job references are deleted too (unset: "
                                             "everything is kept)")
+    webhook_secrets: Optional[str] = Field(None, description="comma list of 'principal:secret': the key each "
+                                           "principal's webhooks are signed with (HMAC-SHA256); a job naming "
+                                           "notify is refused when its principal has none")
+    webhook_allow: Optional[str] = Field(None, description="comma list of 'host' or 'host:port' that webhooks "
+                                         "may be sent to (unset: none; a spec naming another host is refused)")
+    webhook_retry_seconds: float = Field(3600.0, gt=0, description="a webhook not answered with 2xx is tried "
+                                         "again (with backoff) for this long after the job ended, then given up")
+    webhook_backoff_seconds: float = Field(5.0, gt=0, description="the wait after a webhook's first failed "
+                                           "delivery; doubled after each further one (at most 10 minutes)")
+    webhook_timeout_seconds: float = Field(10.0, gt=0, description="connect and read timeout of one delivery")
 
     @property
     def sweep_interval(self) -> float:
@@ -112,6 +122,19 @@ class Settings(BaseSettings):
             h = hash_key(key)
             table[h] = principal or f"key-{h[:12]}"
         return table
+
+    def webhook_secret_table(self) -> dict[str, str]:
+        """principal -> webhook secret."""
+        table = {}
+        for item in (self.webhook_secrets or "").split(","):
+            principal, sep, secret = item.strip().partition(":")
+            if sep and principal.strip() and secret.strip():
+                table[principal.strip()] = secret.strip()
+        return table
+
+    def webhook_hosts(self) -> frozenset[str]:
+        """The allowed 'host' and 'host:port' entries, lower case."""
+        return frozenset(h.strip().lower() for h in (self.webhook_allow or "").split(",") if h.strip())
 
 
 @lru_cache(maxsize=1)

@@ -23,3 +23,14 @@ class Outbox(str, enum.Enum):
     """Where a queued job's Celery message stands: recorded with the job (pending), then sent."""
     PENDING = "pending"
     SENT = "sent"
+
+
+STATUS_FIELDS = ("id", "name", "status", "progress", "error", "created_at", "started_at", "finished_at", "attempts",
+                 "expired_at")
+
+
+def status_record(rec: dict) -> dict:
+    """A job's status record: what ``GET /v1/jobs/{id}`` answers and what its webhook POSTs."""
+    out = {k: rec.get(k) for k in STATUS_FIELDS}
+    out["notifications"] = list(rec.get("notifications") or [])
+    return out

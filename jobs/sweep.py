@@ -2,7 +2,7 @@
 
 One pass reaps the running jobs whose worker stopped heartbeating (:func:`jobs.lifecycle.reap`), sends
 again the frequency-response chunks that waited too long and the messages the outbox owes, and removes
-partial uploads left by a dead API process; with ``FREEFREE_RETENTION_DAYS`` it also expires old results and
+partial uploads left by a dead API process, delivers the webhooks that are due; with ``FREEFREE_RETENTION_DAYS`` it also expires old results and
 deletes old records and unused matrices (:mod:`jobs.retention`). It reads the running and the queued-and-owed jobs only
 (indexed): finished jobs cost a sweep nothing.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 from typing import Optional
 
-from jobs import lifecycle, retention
+from jobs import lifecycle, retention, webhooks
 from jobs.chunks import chunks_overdue
 from jobs.outbox import Enqueue, resend_due
 from jobs.store import Store
@@ -46,9 +46,12 @@ def sweep_stale(store: Store, *, stale_after: float, max_attempts: int, enqueue:
 def sweep(store: Store, settings, enqueue: Enqueue) -> dict[str, str]:
     """One sweeper pass with the service's settings (:class:`jobs.settings.Settings`): partial uploads
     older than ``partial_upload_seconds`` removed, retention (``retention_days``: :func:`jobs.retention.sweep`),
-    then :func:`sweep_stale`."""
+    then :func:`sweep_stale`, then the webhooks that are due (:func:`jobs.webhooks.deliver_due`: a job's end
+whose delivery a crash interrupted, or a failed delivery whose backoff passed)."""
     store.remove_partial_uploads(settings.partial_upload_seconds)
     retention.sweep(store, settings.retention_days)
-    return sweep_stale(store, stale_after=settings.stale_after_seconds, max_attempts=settings.max_attempts,
+    done = sweep_stale(store, stale_after=settings.stale_after_seconds, max_attempts=settings.max_attempts,
                        enqueue=enqueue, chunk_wait=settings.chunk_wait_seconds,
                        resend_after=settings.resend_after_seconds)
+    done.update(webhooks.deliver_due(store, settings))
+    return done

@@ -431,11 +431,20 @@ class FrfSpec(Strict):
         return self
 
 
+class NotifySpec(Strict):
+    """``notify``: when the job ends (succeeded, failed, cancelled) its status record is POSTed to ``url``,
+    signed with the principal's webhook secret (README "Webhooks"); the host must be one the operator
+    allows (FREEFREE_WEBHOOK_ALLOW), checked at submission."""
+
+    url: str = Field(..., min_length=8, max_length=2000, pattern=r"^https?://")
+
+
 class _Job(Strict):
-    """What every job type has: a name. The fields a type does not take read as None on it (class
+    """What every job type has: a name and an optional webhook (``notify``). The fields a type does not take read as None on it (class
     attributes), so code that looks at ``spec.frf`` or ``spec.model`` works on any job."""
 
     name: str = Field("job", max_length=200)
+    notify: Optional[NotifySpec] = None
     refused: ClassVar[tuple[str, ...]] = ()      # fields of the other job types, named in the error
     refusal: ClassVar[str] = ""
 

@@ -8,17 +8,17 @@ import re
 import time
 from typing import Literal, Optional
 
-from fastapi import APIRouter, Depends, Header, Query, Request, Response
+from fastapi import APIRouter, BackgroundTasks, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 from pydantic import BaseModel
 
 from freefree.errors import InputError
-from jobs import lifecycle, outbox
+from jobs import lifecycle, outbox, webhooks
 from jobs.access import owned_job
 from jobs.paging import next_cursor
 from jobs.preflight import PreflightError, StoreCatalog, check_spec
-from jobs.status import JobStatus as JobState
+from jobs.status import JobStatus as JobState, status_record
 from jobs.store import ACTIVE, TERMINAL, Store, new_id
 from schemas.errors import ErrorBody
 from schemas.spec import JobSpec
@@ -41,6 +41,13 @@ class JobError(BaseModel):
     message: str
 
 
+class Notification(BaseModel):
+    attempt: int
+    at: str
+    status_code: Optional[int] = None     # the HTTP status the webhook's URL answered
+    error: Optional[str] = None           # why the attempt failed (no answer, or a status not 2xx)
+
+
 class JobStatus(BaseModel):
     id: str
     name: Optional[str] = None
@@ -52,6 +59,7 @@ class JobStatus(BaseModel):
     finished_at: Optional[str] = None
     attempts: int = 0
     expired_at: Optional[str] = None     # set once retention deleted its results (FREEFREE_RETENTION_DAYS)
+    notifications: list[Notification] = []   # the delivery attempts of its webhook (spec notify), once it ended
 
 
 class JobList(BaseModel):
@@ -62,9 +70,7 @@ class JobList(BaseModel):
     next_page_token: Optional[str] = None
 
 
-def public(rec: dict) -> dict:
-    return {k: rec.get(k) for k in ("id", "name", "status", "progress", "error", "created_at", "started_at",
-                                    "finished_at", "attempts", "expired_at")}
+public = status_record
 
 
 def _owned(st: Store, job_id: str, who: str) -> dict:
@@ -108,7 +114,8 @@ def _register_job(request: Request, spec: JobSpec, who: str, st: Store,
     settings = request.app.state.settings
     try:
         check_spec(spec, StoreCatalog(st, who), settings.max_frequencies)
-    except PreflightError as exc:
+        webhooks.check_notify(spec.notify, settings, who)
+    except (PreflightError, webhooks.WebhookRefused) as exc:
         raise ApiError(422, exc.code, str(exc)) from None
     except InputError as exc:
         raise ApiError(422, "invalid_input", str(exc)) from None
@@ -339,9 +346,12 @@ def get_shapes(job_id: str, request: Request, case: Optional[str] = Query(None, 
 
 
 @router.post("/{job_id}/cancel", response_model=JobStatus, responses=ERRORS)
-def cancel_job(job_id: str, who: str = Depends(principal), st: Store = Depends(store)):
+def cancel_job(job_id: str, request: Request, background: BackgroundTasks, who: str = Depends(principal),
+               st: Store = Depends(store)):
     _owned(st, job_id, who)
     rec = lifecycle.cancel(st, job_id)
+    if rec.get("notify_state") == "pending":     # its webhook, after the answer (the sweeper if this dies)
+        background.add_task(webhooks.deliver_quietly, st, request.app.state.settings, job_id)
     if rec["status"] in (JobState.SUCCEEDED.value, JobState.FAILED.value):
         raise ApiError(409, "already_finished", f"job {job_id} has {rec['status']} already")
     return public(rec)

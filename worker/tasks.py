@@ -10,6 +10,8 @@ from celery import Celery
 from celery.exceptions import SoftTimeLimitExceeded
 
 from jobs.execute import execute, execute_chunk
+from jobs.status import TERMINAL
+from jobs.webhooks import deliver_quietly
 
 log = logging.getLogger("freefree.worker")
 TASK_NAME = "freefree.run_job"
@@ -28,19 +30,25 @@ def register(app: Celery):
 
         def dispatch(jid: str, i: int, n: int) -> None:
             self.app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], queue=s.queue)
-        status = execute(s.store(), job_id, max_attempts=s.max_attempts, heartbeat_seconds=s.heartbeat_seconds,
+        store = s.store()
+        status = execute(store, job_id, max_attempts=s.max_attempts, heartbeat_seconds=s.heartbeat_seconds,
                          max_frequencies=s.max_frequencies, dispatch_chunk=dispatch,
                          max_stored_bytes=s.max_stored_bytes, time_limits=(SoftTimeLimitExceeded,))
         log.info("job %s: %s in %.2f s", job_id, status, time.perf_counter() - t0)
+        if status in TERMINAL:
+            deliver_quietly(store, s, job_id)     # its end is committed with the webhook pending
         return status
 
     @app.task(name=CHUNK_TASK_NAME, bind=True, ignore_result=True)
     def run_chunk_task(self, job_id: str, chunk: int, n: int) -> str:
         s = self.app.freefree_settings
         t0 = time.perf_counter()
-        status = execute_chunk(s.store(), job_id, chunk, n, heartbeat_seconds=s.heartbeat_seconds,
+        store = s.store()
+        status = execute_chunk(store, job_id, chunk, n, heartbeat_seconds=s.heartbeat_seconds,
                                max_frequencies=s.max_frequencies, time_limits=(SoftTimeLimitExceeded,))
         log.info("job %s chunk %d/%d: %s in %.2f s", job_id, chunk + 1, n, status, time.perf_counter() - t0)
+        if status in TERMINAL:
+            deliver_quietly(store, s, job_id)     # the join ended the job
         return status
 
     return run_job_task
