@@ -10,7 +10,6 @@ import subprocess
 import sys
 import threading
 import time
-import uuid
 from pathlib import Path
 from typing import Optional
 
@@ -173,34 +172,6 @@ def migrate_store(data_dir: str) -> int:
 
 
 # -- submit -----------------------------------------------------------------------------------------
-def _slot(spec: dict, key: str) -> tuple[dict, str]:
-    """The dict and field that hold the reference named ``key`` by :meth:`JobSpec.references`
-    (``model.mass``, ``model.geometric_stiffness.dead``, ``substructures[payload].stiffness``,
-    ``frf.outputs[iface].otm``)."""
-    if key.startswith("frf.outputs["):
-        name = key[len("frf.outputs["):-len("].otm")]
-        return next(o for o in spec["frf"]["outputs"] if o["name"] == name), "otm"
-    holder = spec
-    if key.startswith("substructures["):
-        name, _, key = key[len("substructures["):].partition("].")
-        holder = next(s for s in spec["substructures"] if s["name"] == name)
-    parts = key.split(".")
-    for p in parts[:-1]:
-        holder = holder[p]
-    return holder, parts[-1]
-
-
-def _check(resp, what: str):
-    if resp.status_code >= 400:
-        try:
-            body = resp.json()
-            msg = f"{body.get('code')}: {body.get('message')}"
-        except ValueError:
-            msg = resp.text[:300]
-        raise InputError(f"{what}: HTTP {resp.status_code} {msg}")
-    return resp
-
-
 def _bar(fraction: float, stage: str, status: str) -> str:
     n = int(round(30 * max(0.0, min(1.0, fraction))))
     return f"\r[{'#' * n}{' ' * (30 - n)}] {100 * fraction:5.1f}% {status}: {stage[:50]:<50}"
@@ -208,9 +179,11 @@ def _bar(fraction: float, stage: str, status: str) -> str:
 
 def submit(spec_path: str, server: str, api_key: Optional[str], output: Optional[str],
            poll: float = 0.5, timeout: Optional[float] = None) -> int:
-    import httpx
+    """Upload the spec's local files (those stored already are not sent again), submit, follow the
+    progress, write the result: :class:`freefree_client.Client` does the talking."""
     from pydantic import ValidationError
 
+    from freefree_client import Client, ClientError
     from schemas.spec import parse_spec
     path = Path(spec_path)
     if not path.is_file():
@@ -221,59 +194,31 @@ def submit(spec_path: str, server: str, api_key: Optional[str], output: Optional
     except (ValueError, ValidationError) as exc:
         raise InputError(f"{path}: not a valid job spec ({str(exc).splitlines()[0]})") from None
     api_key = api_key or os.environ.get("FREEFREE_API_KEY") or None
-    headers = {"Authorization": f"Bearer {api_key}"} if api_key else {}
-    base = path.resolve().parent
-    uploaded: dict[Path, list[dict]] = {}
-    with httpx.Client(base_url=server.rstrip("/"), headers=headers, timeout=httpx.Timeout(60, read=600)) as c:
-        for label in refs:
-            holder, key = _slot(spec, label)
-            ref = holder[key]
-            if "path" not in ref or ref.get("path") is None:
-                continue
-            p = Path(ref["path"])
-            p = p if p.is_absolute() else base / p
-            if not p.is_file():
-                raise InputError(f"{label}: {p} not found")
-            if p not in uploaded:
-                with open(p, "rb") as f:
-                    r = _check(c.post("/v1/matrices", files={"file": (p.name, f)}), f"upload of {p}")
-                uploaded[p] = r.json()["matrices"]
-                print(f"uploaded {p.name}: " + ", ".join(f"{m['name']} {m['id']}" for m in uploaded[p]),
-                      file=sys.stderr)
-            mats = uploaded[p]
-            name = ref.get("name")
-            if name:
-                chosen = [m for m in mats if name.lower() in (m["name"].lower(), (m.get("op4_name") or "").lower())]
-            else:
-                chosen = mats if len(mats) == 1 else []
-            if not chosen:
-                raise InputError(f"{label}: {p.name} holds {[m['name'] for m in mats]}; "
-                                 + (f"none is named {name!r}" if name else "name one"))
-            holder[key] = {"id": chosen[0]["id"]}
-        r = _check(c.post("/v1/jobs", json=spec, headers={"Idempotency-Key": uuid.uuid4().hex}), "submission")
-        job = r.json()
-        print(f"job {job['id']} {job['status']}", file=sys.stderr)
-        t0 = time.monotonic()
-        tty = sys.stderr.isatty()
-        last = None
-        while job["status"] in ("queued", "running"):
-            if timeout is not None and time.monotonic() - t0 > timeout:
-                raise InputError(f"job {job['id']} still {job['status']} after {timeout} s")
-            time.sleep(poll)
-            job = _check(c.get(f"/v1/jobs/{job['id']}"), "status").json()
-            line = _bar(job["progress"]["fraction"], job["progress"]["stage"], job["status"])
-            if tty:
-                print(line, end="", file=sys.stderr, flush=True)
-            elif line != last:
-                print(line.strip(), file=sys.stderr, flush=True)
-            last = line
+    tty, last = sys.stderr.isatty(), [None]
+
+    def show(job: dict) -> None:
+        line = _bar(job["progress"]["fraction"], job["progress"]["stage"], job["status"])
         if tty:
-            print(file=sys.stderr)
-        if job["status"] != "succeeded":
-            err = job.get("error") or {}
-            print(f"freefree: job {job['id']} {job['status']}: {err.get('code')}: {err.get('message')}",
-                  file=sys.stderr)
-            return 1
-        result = _check(c.get(f"/v1/jobs/{job['id']}/result"), "result").json()
+            print(line, end="", file=sys.stderr, flush=True)
+        elif line != last[0]:
+            print(line.strip(), file=sys.stderr, flush=True)
+        last[0] = line
+
+    with Client(server, api_key, log=lambda msg: print(msg, file=sys.stderr)) as c:
+        try:
+            spec = c.resolve_paths(spec, refs, path.resolve().parent)
+            job = c.submit(spec)
+            print(f"job {job['id']} {job['status']}", file=sys.stderr)
+            job = c.wait(job["id"], timeout=timeout, on_update=show)
+            if tty:
+                print(file=sys.stderr)
+            if job["status"] != "succeeded":
+                err = job.get("error") or {}
+                print(f"freefree: job {job['id']} {job['status']}: {err.get('code')}: {err.get('message')}",
+                      file=sys.stderr)
+                return 1
+            result = c.result(job["id"])
+        except (ClientError, FileNotFoundError, ValueError, TimeoutError) as exc:
+            raise InputError(str(exc)) from None
     write_result(result, output)
     return 0
