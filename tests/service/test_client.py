@@ -95,3 +95,20 @@ def test_503_and_a_lost_connection_are_retried(faulty, beam_spec):
     with pytest.raises(Exception) as err:
         c.job(job["id"])
     assert getattr(err.value, "status", None) == 503
+
+
+def test_the_campaign_example_runs_as_in_the_readme(serve_embedded, tmp_path):
+    import subprocess
+    import sys
+
+    from tests.service.conftest import REPO, base_env
+    run = [sys.executable, "examples/campaign.py", "--server", serve_embedded["url"], "--workdir", str(tmp_path)]
+    p = subprocess.run(run, cwd=REPO, env=base_env(), capture_output=True, text=True, timeout=170)
+    assert p.returncode == 0, p.stdout + p.stderr
+    table = {ln.split()[0]: ln.split()[1:] for ln in p.stdout.splitlines()[1:4]}
+    assert table["dead-controlled"][:4] == ["succeeded", "0.00", "0.00", "31.88"], p.stdout
+    assert table["unloaded"][3] == "35.61" and table["dead"][0] == "succeeded"
+    again = subprocess.run(run, cwd=REPO, env=base_env(), capture_output=True, text=True, timeout=170)
+    assert again.stdout.splitlines()[-1] == p.stdout.splitlines()[-1]        # the same jobs (Idempotency-Key)
+    readme = (REPO / "README.md").read_text().split("`python examples/campaign.py --server $S` prints\n\n```\n")[1]
+    assert readme.split("```")[0].splitlines() == p.stdout.splitlines()[:4], p.stdout

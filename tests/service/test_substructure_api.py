@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from cli.commands import _slot
+from freefree_client import _slot
 from cli.examples import write_launcher_job
 from schemas.spec import parse_spec
 from tests.service.conftest import wait_job
