@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as la
 import scipy.sparse as sp
 
 from .errors import InputError
@@ -87,6 +86,7 @@ def check_mass(M, name: str = "mass") -> None:
     n = M.shape[0]
     if n <= DENSE_PSD_CHECK_MAX:
         Md = M.toarray() if sp.issparse(M) else np.asarray(M, dtype=float)
+        import scipy.linalg as la          # only here: the API reads this module's rules, not its checks
         w = la.eigvalsh(0.5 * (Md + Md.T))
         if w[0] < -1e-9 * max(w[-1], np.finfo(float).tiny):
             raise InputError(f"{name}: the mass matrix is not positive semi-definite (lowest eigenvalue "

@@ -1,12 +1,10 @@
 """A direct frequency response split into chunks of the frequency grid, solved by separate worker tasks:
-how many chunks a job has, which of them still wait for a worker, and the join of their partial results."""
+how many chunks a job has and which of them still wait for a worker (the join of their partial results is
+:func:`jobs.runners.join_chunks`). Light: the API's sweeper reads it."""
 from __future__ import annotations
 
 import datetime as _dt
 
-import numpy as np
-
-from freefree import frf
 from jobs.clock import parse_time
 from schemas.spec import JobSpec
 
@@ -32,34 +30,3 @@ def chunks_overdue(rec: dict, wait_limit: float) -> bool:
         return False
     sent = parse_time(rec["chunks"].get("dispatched_at"))
     return sent is not None and (_dt.datetime.now(_dt.timezone.utc) - sent).total_seconds() > wait_limit
-
-
-
-def join_chunks(partials: list[dict]) -> dict:
-    """One result from the partial results of the chunks of a direct FRF (any order): the frequency axis
-    and every curve concatenated, peaks and the comparison block recomputed. Each frequency is solved on
-    its own, so the joined result equals a single-task run."""
-    parts = sorted(partials, key=lambda r: r["partial"]["chunk"])
-    n = parts[0]["partial"]["of"]
-    if [p["partial"]["chunk"] for p in parts] != list(range(n)):
-        raise ValueError(f"join_chunks: expected chunks 0..{n - 1}, got {[p['partial']['chunk'] for p in parts]}")
-    joined = {k: v for k, v in parts[0].items() if k != "partial"}
-    cases = []
-    for ci, case in enumerate(parts[0]["cases"]):
-        blocks = [p["cases"][ci]["frf"] for p in parts]
-        freqs = np.concatenate([b["frequency_hz"] for b in blocks])
-        curves = []
-        for oi, first in enumerate(blocks[0]["outputs"]):
-            values = np.concatenate([np.asarray(b["outputs"][oi]["real"]) + 1j * np.asarray(b["outputs"][oi]["imag"])
-                                     for b in blocks])
-            curves.append(frf.curve(first["name"], first["quantity"], freqs, values, first.get("unit", "")))
-        block = dict(blocks[0], frequency_hz=freqs.tolist(), outputs=curves)
-        block["solver"] = dict(blocks[0].get("solver", {}), chunks=n,
-                               seconds_per_chunk=[b.get("solver", {}).get("seconds") for b in blocks])
-        cases.append(dict(case, frf=block))
-    joined["cases"] = cases
-    joined["comparison"] = frf.comparison([(c["name"], c["frf"]["outputs"]) for c in cases])
-    joined["provenance"] = dict(parts[0]["provenance"], wall_seconds=max(p["provenance"]["wall_seconds"] for p in parts),
-                                chunks=n)
-    return joined
-

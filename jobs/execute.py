@@ -23,10 +23,10 @@ from pydantic import ValidationError
 
 from freefree.errors import InputError, SolverError
 from jobs import lifecycle
-from jobs.chunks import frf_chunks_of, join_chunks
+from jobs.chunks import frf_chunks_of
 from jobs.inputs import store_resolver
 from jobs.lifecycle import StartAction
-from jobs.runners import run_job, to_json_ready
+from jobs.runners import join_chunks, run_job, to_json_ready
 from jobs.status import JobStatus
 from jobs.store import Store
 from jobs.stored import STORING_TYPES, finish_stored, store_cb_files

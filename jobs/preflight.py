@@ -17,7 +17,6 @@ from freefree.checks import INPUT_SYMMETRY_TOL, MUST_BE_SYMMETRIC, is_follower
 from freefree.dofsets import DofTable, describe_dof
 from freefree.errors import InputError
 from freefree.formats.drawing import read_drawing
-from freefree.formats.matrices import read_dof_table, read_matrix
 from jobs.access import owned_matrix
 from jobs.store import Store
 from schemas.spec import JobSpec, MatrixRef, split_reference_key
@@ -103,12 +102,14 @@ class LocalCatalog:
                 read_drawing(self._path(where, ref), label=f"{where} ({ref.path})")
                 self._seen[key] = InputInfo("drawing")
             else:
+                from freefree.formats.matrices import read_matrix      # the CLI's side: the API never loads one
                 A = read_matrix(self._path(where, ref), label=f"{where} ({ref.path})", name=ref.name)
                 self._seen[key] = InputInfo("matrix", shape=tuple(int(s) for s in A.shape),
                                             names=(ref.name,) if ref.name else ())
         return self._seen[key]
 
     def dof_table(self, where: str, ref: MatrixRef) -> DofTable:
+        from freefree.formats.matrices import read_dof_table
         return read_dof_table(self._path(where, ref), label=f"{where} ({ref.path})")
 
 

@@ -233,3 +233,32 @@ def to_json_ready(obj):
         return None
     return obj
 
+
+def join_chunks(partials: list[dict]) -> dict:
+    """One result from the partial results of the chunks of a direct FRF (any order): the frequency axis
+    and every curve concatenated, peaks and the comparison block recomputed. Each frequency is solved on
+    its own, so the joined result equals a single-task run."""
+    parts = sorted(partials, key=lambda r: r["partial"]["chunk"])
+    n = parts[0]["partial"]["of"]
+    if [p["partial"]["chunk"] for p in parts] != list(range(n)):
+        raise ValueError(f"join_chunks: expected chunks 0..{n - 1}, got {[p['partial']['chunk'] for p in parts]}")
+    joined = {k: v for k, v in parts[0].items() if k != "partial"}
+    cases = []
+    for ci, case in enumerate(parts[0]["cases"]):
+        blocks = [p["cases"][ci]["frf"] for p in parts]
+        freqs = np.concatenate([b["frequency_hz"] for b in blocks])
+        curves = []
+        for oi, first in enumerate(blocks[0]["outputs"]):
+            values = np.concatenate([np.asarray(b["outputs"][oi]["real"]) + 1j * np.asarray(b["outputs"][oi]["imag"])
+                                     for b in blocks])
+            curves.append(frf.curve(first["name"], first["quantity"], freqs, values, first.get("unit", "")))
+        block = dict(blocks[0], frequency_hz=freqs.tolist(), outputs=curves)
+        block["solver"] = dict(blocks[0].get("solver", {}), chunks=n,
+                               seconds_per_chunk=[b.get("solver", {}).get("seconds") for b in blocks])
+        cases.append(dict(case, frf=block))
+    joined["cases"] = cases
+    joined["comparison"] = frf.comparison([(c["name"], c["frf"]["outputs"]) for c in cases])
+    joined["provenance"] = dict(parts[0]["provenance"], wall_seconds=max(p["provenance"]["wall_seconds"] for p in parts),
+                                chunks=n)
+    return joined
+

@@ -131,8 +131,7 @@ def test_cli_writes_plots(tmp_path, capsys):
 
 
 def test_direct_frf_in_chunks_joins_to_the_single_run_exactly(tmp_path):
-    from jobs.chunks import join_chunks
-    from jobs.runners import to_json_ready
+    from jobs.runners import join_chunks, to_json_ready
     frf = dict(FRF, method="direct", chunks=3)
     path, _ = beam_spec(tmp_path, frf, n_modes=8)
     spec = parse_spec_json(path.read_text())

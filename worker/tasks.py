@@ -1,6 +1,8 @@
 """The two Celery tasks: one job id (or one chunk of a job's frequency response) in, the record and the
 result in the store out. All of the work is :mod:`jobs.execute`'s; a task only reads its settings, maps
-Celery's soft time limit and sends the chunk messages of a chunked job."""
+Celery's soft time limit and sends the chunk messages of a chunked job. The numerics are imported when a
+task first runs, not with this module: the API imports it (through :mod:`worker.celery_app`) only to send
+messages, and stays small."""
 from __future__ import annotations
 
 import logging
@@ -9,9 +11,7 @@ import time
 from celery import Celery
 from celery.exceptions import SoftTimeLimitExceeded
 
-from jobs.execute import execute, execute_chunk
 from jobs.status import TERMINAL
-from jobs.webhooks import deliver_quietly
 
 log = logging.getLogger("freefree.worker")
 TASK_NAME = "freefree.run_job"
@@ -25,6 +25,8 @@ def register(app: Celery):
 
     @app.task(name=TASK_NAME, bind=True, ignore_result=True)
     def run_job_task(self, job_id: str) -> str:
+        from jobs.execute import execute
+        from jobs.webhooks import deliver_quietly
         s = self.app.freefree_settings
         t0 = time.perf_counter()
 
@@ -41,6 +43,8 @@ def register(app: Celery):
 
     @app.task(name=CHUNK_TASK_NAME, bind=True, ignore_result=True)
     def run_chunk_task(self, job_id: str, chunk: int, n: int) -> str:
+        from jobs.execute import execute_chunk
+        from jobs.webhooks import deliver_quietly
         s = self.app.freefree_settings
         t0 = time.perf_counter()
         store = s.store()
