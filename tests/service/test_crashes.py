@@ -134,8 +134,10 @@ def test_api_sigkilled_in_a_burst_of_submissions_loses_no_job(redis_env, databas
         go.wait()
         st = Store(tmp_path / "data", database_url)
         t0 = time.monotonic()
-        while not proxy.stall.is_set() or sum(1 for _ in st.iter_jobs()) < 10:   # records pile up behind the stall
-            assert time.monotonic() - t0 < 60, (len(accepted), sum(1 for _ in st.iter_jobs()))
+        def pending() -> int:                            # committed records whose send hangs behind the stall
+            return sum(r["outbox"] == "pending" for r in st.iter_jobs())
+        while not proxy.stall.is_set() or pending() < 5:
+            assert time.monotonic() - t0 < 60, (len(accepted), sum(1 for _ in st.iter_jobs()), pending())
             time.sleep(0.01)
         os.killpg(serve.pid, signal.SIGKILL)
         serve.wait(10)
