@@ -1,7 +1,7 @@
 """freefree's store: exclusive creation of job records and idempotency bindings (no Redis needed)."""
 import threading
 
-from jobs.store import Store, new_id
+from jobs.store import new_id
 
 
 def test_a_job_record_is_created_once_even_by_racing_requests(store_factory):

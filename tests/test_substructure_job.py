@@ -9,7 +9,6 @@ import scipy.sparse as sp
 
 from cli.examples import LAUNCHER_CASES, write_launcher_job
 from cli.main import main
-from freefree import frf
 from freefree.analysis import CaseSpec, EigenSettings, FrfSettings, analyse_case, analyse_frf, prepare
 from freefree.builders.beam3d import beam3d
 from freefree.builders.launcher import generic_launcher

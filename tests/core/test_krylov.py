@@ -1,10 +1,8 @@
 """Block Krylov-Schur against closed forms and against ARPACK (scipy eigsh) on the same operator."""
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from freefree.analysis import CaseSpec, EigenSettings, analyse_case, prepare
-from freefree.eigen import lowest_modes
 from freefree.errors import SolverError
 from freefree.krylov import block_krylov_schur
 

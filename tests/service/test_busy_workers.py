@@ -4,7 +4,6 @@ requeued; both finish on their first attempt. Real Redis, a real worker process,
 from __future__ import annotations
 
 import copy
-import json
 import sys
 import time
 import uuid
