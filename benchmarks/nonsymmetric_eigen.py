@@ -3,11 +3,12 @@
 1. The planar free-free beam of docs/method.md section 8 under a follower compression (K^g + K^cor), ERD point at
    s = 0, c-set at both ends, control on, 10 modes with their left modes (what a modal FRF needs), through
    freefree.analysis (the job code path): LAPACK ggev on the dense system (every pair: the solver before
-   the shift-invert path existed, the baseline) against block Krylov-Schur shift-invert on the sparse LU.
+   the shift-invert path existed, the baseline) against Arnoldi (ARPACK) shift-invert on the sparse LU.
 2. A free-free hex block compressed by follower pressures on its end faces (K + K^g + K^cor, nonsymmetric,
    benchmarks/models.py + freefree.builders.pressure), ``--modes`` modes: scipy's ``eigs(K, M, sigma)`` on the
-   untransformed model (the baseline) against freefree's job path, and the same model's symmetric case
-   (K + K^g, dead load) through freefree, to show what the follower correction costs.
+   untransformed model (the baseline) against freefree's job path (Arnoldi, and block Krylov-Schur), and the
+   same model's symmetric case (K + K^g, dead load) through freefree, to show what the follower correction
+   costs.
 
 Each pair is measured in the same run, one after the other.
 
@@ -78,7 +79,7 @@ def beam(n_elements: int) -> None:
     print("| solver | seconds | x faster | max relative residual ||K x - lambda M x|| / ||K x|| |")
     print("|---|---|---|---|")
     print(f"| LAPACK ggev, every pair (baseline) | {t_old:.2f} | 1.0 | {residual(b):.1e} |")
-    print(f"| shift-invert, block Krylov-Schur on the sparse LU ({a.solver['backend']}) | {t_new:.3f} | "
+    print(f"| shift-invert, Arnoldi on the sparse LU ({a.solver['backend']}) | {t_new:.3f} | "
           f"{t_old / t_new:.0f} | {residual(a):.1e} |")
     print(f"eigenvalues (elastic) against ggev: max relative difference {diff.max():.1e}; modes 3-10 differ by "
           f"{', '.join(f'{d:.0e}' for d in diff)}")
@@ -105,6 +106,8 @@ def block(n_dof: int, modes: int) -> None:
     follower = CaseSpec("follower", ["follower", "follower_correction"], False)
     t_ff, r_ff = timed_case(em, follower, settings)
     t_left, _ = timed_case(em, follower, EigenSettings(n_modes=modes, method="lanczos", left_vectors=True))
+    t_blk, r_blk = timed_case(em, follower, EigenSettings(n_modes=modes, method="lanczos", left_vectors=False,
+                                                          algorithm="block"))
     t_sym, r_sym = timed_case(em, CaseSpec("dead", ["follower"], False), settings)
     sigma = r_ff["solver"]["shift"]
     A = (s.K + s.KG + Kc).tocsc()
@@ -116,17 +119,20 @@ def block(n_dof: int, modes: int) -> None:
     lam = r_ff.solution.eigenvalues
     el = slice(6, modes)
     diff = float(np.max(np.abs(lam[el] - w[el]) / np.abs(w[el])))
+    diff_blk = float(np.max(np.abs(r_blk.solution.eigenvalues[el] - w[el]) / np.abs(w[el])))
     print(f"\nhex block with follower end pressures, {em.M.shape[0]} ERD DOF, {modes} modes, no control")
     print("| solver | seconds | x faster than scipy eigs |")
     print("|---|---|---|")
     print(f"| scipy eigs(K + K^g + K^cor, M, sigma), untransformed (baseline) | {t_sp:.2f} | 1.0 |")
-    print(f"| freefree, follower case ({r_ff['solver']['backend']} LU, block Krylov-Schur, right modes) | "
+    print(f"| freefree as installed, follower case ({r_ff['solver']['backend']} LU, Arnoldi, right modes) | "
           f"{t_ff:.2f} | {t_sp / t_ff:.2f} |")
     print(f"| freefree, follower case with its left modes too (a modal FRF's need) | {t_left:.2f} | "
           f"{t_sp / t_left:.2f} |")
+    print(f"| freefree, follower case, block Krylov-Schur (blocks of {r_blk['solver']['right']['block_size']}) | "
+          f"{t_blk:.2f} | {t_sp / t_blk:.2f} |")
     print(f"| freefree, the same model's symmetric case (K + K^g) | {t_sym:.2f} | {t_sp / t_sym:.2f} |")
     print(f"follower / symmetric time: {t_ff / t_sym:.2f}; elastic eigenvalues against eigs: max relative "
-          f"difference {diff:.1e}")
+          f"difference {diff:.1e} (block Krylov-Schur {diff_blk:.1e})")
 
 
 def main(argv=None) -> int:

@@ -43,7 +43,7 @@ from threadpoolctl import threadpool_limits
 from .erd import Bordered
 from .errors import InputError, SolverError
 from .factor import check_memory, choose_backend, factorize
-from .krylov import block_krylov_schur
+from .krylov import RitzPairs, arnoldi_pairs, block_krylov_schur
 
 TWO_PI = 2.0 * np.pi
 DENSE_MAX = 400           # ERD systems up to this size go to LAPACK (the crossover measured in benchmarks/)
@@ -354,8 +354,8 @@ def _dense_general(K: Bordered, M: Bordered, k: int, left: bool = True) -> Eigen
 def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backend: str, tol: float,
                           left: bool, settings: "KrylovSettings", max_tries: int,
                           operator: "BorderedShiftInvert | None" = None) -> EigenSolution:
-    """The lowest modes of a nonsymmetric pencil by block Krylov-Schur on C = (K - sigma M)^-1 M (one LU of
-    A_mm), nu = 1 / (lambda - sigma): the eigenvalues nearest sigma, which lies below the spectrum. A few
+    """The lowest modes of a nonsymmetric pencil by Arnoldi (ARPACK) or block Krylov-Schur on
+    C = (K - sigma M)^-1 M (one LU of A_mm), nu = 1 / (lambda - sigma): the eigenvalues nearest sigma, which lies below the spectrum. A few
     more than k are computed, so that the k lowest by real part are among them and a complex pair is not
     cut. Left modes: the same on C_t = (K - sigma M)^-T M, whose eigenvalues are the same nu
     (psi' (K - sigma M) nu = psi' M), by transposed solves with the same factor; each right mode is paired
@@ -375,8 +375,7 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
         raise SolverError(f"K - sigma M stays singular after {max_tries} shifts (last sigma {sigma:.4g})")
     tol = tol or BLOCK_TOL
     d = mass_scaling(M)[:, None]
-    right = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, want, hermitian=False,
-                               block=settings.block, tol=tol)
+    right = _general_pairs(op.solve, M, d, want, settings, tol)
     lam = sigma + 1.0 / right.values
     order = np.lexsort((lam.imag, lam.real))
     last = lam[order[k - 1]]
@@ -385,7 +384,8 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
     order = order[:kk]
     lam, X = lam[order], right.vectors[:, order] / d
     info = {"method": "shift-invert-general", "nonsymmetric": True, "backend": op.factor.backend,
-            "library": "block Krylov-Schur shift-invert (freefree.krylov) on an LU, bordered Schur solve",
+            "library": ("block Krylov-Schur" if settings.algorithm == "block" else "ARPACK Arnoldi (scipy eigs)")
+            + " shift-invert on an LU (freefree.krylov), bordered Schur solve",
             "factor_nnz": getattr(op.factor, "factor_nnz", None), "factor_seconds": op.factor_seconds,
             "shift": sigma, "shift_retries": attempt, "tol": tol, "right": right.stats.to_dict()}
     if not left:
@@ -393,8 +393,7 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
         V, _ = _mass_normalised(purified(op.solve, M, X), None, M)
         info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
         return EigenSolution(lam, V, info, None)
-    left_pairs = block_krylov_schur(lambda V: d * op.solve_transposed(M.matvec(V / d)), n, want,
-                                    hermitian=False, block=settings.block, tol=tol)
+    left_pairs = _general_pairs(op.solve_transposed, M, d, want, settings, tol)
     info["left"] = left_pairs.stats.to_dict()
     lam_left = sigma + 1.0 / left_pairs.values
     # one left mode per right mode, nearest eigenvalues (a repeated eigenvalue gets distinct left modes)
@@ -417,6 +416,20 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
     V, MV = _mass_normalised(V, None, M)
     info.update(block_passes=op.n_passes, operator_solves=op.n_solves)
     return EigenSolution(lam, V, info, _biorthonormal_left(Psi, MV, info))
+
+
+def _general_pairs(solve, M: Bordered, d: np.ndarray, want: int, settings: "KrylovSettings",
+                   tol: float) -> RitzPairs:
+    """The ``want`` largest eigenpairs of the mass-scaled C = D (K - sigma M)^-1 M D^-1 (``solve``: A^-1, or
+    A^-T for the left modes), by block Krylov-Schur or ARPACK's Arnoldi as ``settings.algorithm`` says;
+    the vectors in the scaled coordinates."""
+    n = d.shape[0]
+    if settings.algorithm == "arpack":
+        dv = d[:, 0]
+        with threadpool_limits(limits=1):     # ARPACK's small dense products are fastest on one thread
+            return arnoldi_pairs(lambda v: dv * solve(M.matvec(v / dv)), n, want, tol=tol, ncv=settings.ncv)
+    return block_krylov_schur(lambda V: d * solve(M.matvec(V / d)), n, want, hermitian=False,
+                              block=settings.block, tol=tol)
 
 
 def two_sided_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray, Psi: np.ndarray):
@@ -442,9 +455,10 @@ class KrylovSettings:
     """How the sparse solves run: ``algorithm`` "auto", "block" (block Krylov-Schur) or "arpack" (scipy eigsh,
     one vector per pass); the block size (None: chosen from the number of modes) and ARPACK's ncv.
 
-    "auto" is ARPACK for a symmetric pencil and block Krylov-Schur for a nonsymmetric one: measured here
-    (benchmarks/eigen_erd.py), PARDISO's solve of a block of b right-hand sides costs about b/2 single
-    solves, so a block pass saves little while the block method needs about twice ARPACK's vectors."""
+    "auto" is ARPACK (Lanczos for a symmetric pencil, Arnoldi for a nonsymmetric one): measured here
+    (benchmarks/eigen_erd.py, benchmarks/nonsymmetric_eigen.py), PARDISO's solve of a block of b right-hand
+    sides costs about b/3 to b/2 single solves, so a block pass saves little while the block method needs
+    about twice ARPACK's vectors (a 20k-DOF follower case: Arnoldi 4.8 s, block Krylov-Schur 9.8 s)."""
 
     algorithm: str = "auto"
     block: int | None = None
@@ -474,8 +488,8 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
     sparse factorization ("auto": PARDISO if installed, else SuperLU). ``threads`` limits the BLAS/MKL thread pools during the solve.
     ``operator`` is a shift-invert operator already factorized for this (K, M).
     ``left_vectors``: a nonsymmetric K also gets its bi-orthonormal left modes (for a modal FRF).
-    ``algorithm``: "auto", "block" (block Krylov-Schur, ``block`` vectors per pass) or "arpack" (eigsh,
-    symmetric only; nonsymmetric pencils always use the block solver), see :class:`KrylovSettings`.
+    ``algorithm``: "auto" or "arpack" (ARPACK: eigsh, or eigs for a nonsymmetric pencil, one vector per
+    pass) or "block" (block Krylov-Schur, ``block`` vectors per pass), see :class:`KrylovSettings`.
 
     A nonsymmetric K (follower prestress) is solved by shift-invert on one LU (sparse, or dense with
     method "dense"), or by LAPACK ggev when the system is small or most of its modes are asked for.
@@ -490,7 +504,7 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
     if algorithm not in ("auto", "block", "arpack"):
         raise InputError(f"eigen algorithm: expected auto, block or arpack, got {algorithm!r}")
     if algorithm == "auto":
-        algorithm = "arpack" if symmetric else "block"
+        algorithm = "arpack"
     settings = KrylovSettings(algorithm, block, ncv)
     t0 = time.perf_counter()
     sigma = initial_shift(lambda_rr, shift_hz) if shift is None else float(shift)

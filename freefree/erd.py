@@ -209,8 +209,10 @@ class Bordered:
         return Bordered(np.array(rr, dtype=float), self.rm, self.mr, self.mm)
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
-        """y = A x for a vector or a block of column vectors."""
+        """y = A x for a vector or a block of column vectors (a column-major block is copied to row-major
+        first: scipy's sparse product on a column-major block is about ten times slower)."""
         R = self.n_r
+        x = np.ascontiguousarray(x)
         xr, xm = x[:R], x[R:]
         top = self.rr @ xr + self.rm @ xm
         bottom = self.mr @ xr + self.mm @ xm

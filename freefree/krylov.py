@@ -27,6 +27,9 @@ come first, which keeps complex pairs together) and expanded again from V:
 Converged when the residual is at most tol |theta_i| (or the round-off floor 100 eps |theta_1|) for each
 of the k wanted pairs.
 
+:func:`arnoldi_pairs` gives the same result type from ARPACK's single-vector Arnoldi (scipy ``eigs``), which
+is faster where a block of b right-hand sides costs more than a few single solves (PARDISO here).
+
 Example: the 3 lowest eigenvalues lambda = 1, 2, 3 of diag(1..200) by shift-invert about sigma = 0
 (C = diag(1 / lambda)), in blocks of 4:
 
@@ -328,3 +331,53 @@ def _ritz_locked(Hp: np.ndarray, nl: int, hermitian: bool) -> tuple[np.ndarray, 
     theta = np.concatenate([tl, ta])
     order = np.argsort(-np.abs(theta), kind="stable")
     return theta[order], Y[:, order], T[np.ix_(order, order)]
+
+
+class _TimedApply:
+    """C applied to one vector, counting the passes and the time in them."""
+
+    def __init__(self, apply: Apply):
+        self.apply, self.passes, self.seconds = apply, 0, 0.0
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        out = np.asarray(self.apply(np.asarray(v, dtype=float).ravel()), dtype=float).ravel()
+        self.seconds += time.perf_counter() - t0
+        self.passes += 1
+        return out
+
+
+def arnoldi_pairs(apply: Apply, n: int, k: int, *, tol: float = 1e-12, ncv: int | None = None,
+                  seed: int = 12345) -> RitzPairs:
+    """The k eigenvalues of largest modulus of a nonsymmetric C (``apply``, one vector per pass) by ARPACK's
+    implicitly restarted Arnoldi (scipy ``eigs``): the single-vector counterpart of
+    :func:`block_krylov_schur` with the same result type. Complex eigenvalues come in conjugate pairs,
+    their vectors complex.
+
+    Example: the 3 eigenvalues of largest modulus of diag(1 / (1..200)):
+
+    >>> import numpy as np
+    >>> lam = np.arange(1.0, 201.0)
+    >>> r = arnoldi_pairs(lambda v: v / lam, 200, 3)
+    >>> np.round(1.0 / r.values.real, 10).tolist()
+    [1.0, 2.0, 3.0]
+    """
+    import scipy.sparse.linalg as spla
+    if not 1 <= k < n - 1:
+        raise SolverError(f"Arnoldi: need 1 <= k < n - 1, got k = {k}, n = {n}")
+    ncv_used = min(n, ncv or max(2 * k + 1, k + 20))
+    counted = _TimedApply(apply)
+    op = spla.LinearOperator((n, n), matvec=counted, dtype=float)
+    v0 = np.random.default_rng(seed).standard_normal(n)
+    t0 = time.perf_counter()
+    try:
+        theta, X = spla.eigs(op, k=k, which="LM", tol=tol, ncv=ncv_used, v0=v0)
+    except spla.ArpackNoConvergence as exc:
+        raise SolverError(f"Arnoldi did not converge: {exc}") from None
+    total = time.perf_counter() - t0
+    order = np.argsort(-np.abs(theta), kind="stable")
+    theta, X = theta[order], X[:, order]
+    if np.all(np.abs(theta.imag) <= 1e-14 * np.abs(theta)):
+        theta, X = theta.real, X.real
+    stats = KrylovStats(1, ncv_used, counted.passes, 0, counted.seconds, total - counted.seconds, k, tol)
+    return RitzPairs(theta, X, np.full(k, np.nan), stats)

@@ -1,4 +1,4 @@
-"""Nonsymmetric (follower) eigen solves: shift-invert block Krylov-Schur on one LU against LAPACK's dense
+"""Nonsymmetric (follower) eigen solves: shift-invert (ARPACK's Arnoldi, the default, and block Krylov-Schur) on one LU against LAPACK's dense
 general solve (ggev) and the dense shift-inverted matrix (geev), left modes, complex (flutter) pairs and
 the modal frequency response on the left modes."""
 import numpy as np
@@ -36,10 +36,14 @@ def relative_residuals(K, M, sol):
     return np.linalg.norm(R, axis=0) / np.maximum(np.linalg.norm(K.matvec(V), axis=0), 1e-300)
 
 
+ALGORITHMS = pytest.mark.parametrize("algorithm", ["auto", "block"])
+
+
+@ALGORITHMS
 @pytest.mark.parametrize("method", ["lanczos", "dense"])
-def test_follower_beam_equals_the_dense_general_solve(method):
+def test_follower_beam_equals_the_dense_general_solve(method, algorithm):
     em = follower_beam(150)                   # 302 DOF: shift-invert (sparse LU, or dense LU with "dense")
-    r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method=method))
+    r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method=method, algorithm=algorithm))
     sol, K = r.solution, r.stiffness
     assert sol.solver["method"] == "shift-invert-general"
     assert sol.solver["backend"] == ("dense" if method == "dense" else available_backends()[0])
@@ -64,9 +68,10 @@ def test_follower_beam_equals_the_dense_general_solve(method):
     assert np.abs(D - np.diag(np.diag(D))).max() < 1e-7 * np.abs(sol.eigenvalues).max()
 
 
-def test_follower_solid_block_equals_the_dense_general_solve():
+@ALGORITHMS
+def test_follower_solid_block_equals_the_dense_general_solve(algorithm):
     em = follower_block()
-    r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=14, method="lanczos"))
+    r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=14, method="lanczos", algorithm=algorithm))
     sol, K = r.solution, r.stiffness
     assert not r["symmetric"] and sol.solver["method"] == "shift-invert-general"
     ref = eigen._dense_general(K, em.M, 14)
@@ -82,7 +87,8 @@ def test_follower_solid_block_equals_the_dense_general_solve():
                   / np.abs(sol.eigenvalues[6:])) > 1e-4
 
 
-def test_flutter_pairs_are_complex_and_kept():
+@ALGORITHMS
+def test_flutter_pairs_are_complex_and_kept(algorithm):
     """A circulatory (skew) stiffness between two modes, c > |lambda_2 - lambda_1| / 2, makes them a complex
     pair (flutter): 1.5 +- i sqrt(c^2 - 1/4). The pair is found with its conjugate, never dropped."""
     import scipy.sparse as sp
@@ -92,7 +98,8 @@ def test_flutter_pairs_are_complex_and_kept():
     mm[0, 1], mm[1, 0] = c, -c
     K = Bordered(np.array([[50.5]]), np.zeros((1, n)), np.zeros((n, 1)), mm.tocsr())
     M = Bordered(np.eye(1), np.zeros((1, n)), np.zeros((n, 1)), sp.identity(n, format="csr"))
-    sol = eigen.lowest_modes(K, M, 6, symmetric=False, method="lanczos", shift=-1.0)
+    sol = eigen.lowest_modes(K, M, 6, symmetric=False, method="lanczos", shift=-1.0, algorithm=algorithm)
+    assert ("ARPACK" in sol.solver["library"]) == (algorithm == "auto")
     assert sol.solver["method"] == "shift-invert-general"
     pair = 1.5 + 1j * np.sqrt(c**2 - 0.25) * np.array([-1, 1])
     np.testing.assert_allclose(sol.eigenvalues[:2], pair, rtol=1e-10)
