@@ -25,7 +25,7 @@ from .control import controlled, pendulum_control, phi_mr, phi_mr_shifted
 from .dofsets import DofTable, describe_dof
 from .eigen import (BorderedShiftInvert, EigenSolution, initial_shift, lowest_modes, rigid_subspace_eigenvalues,
                     uses_dense, uses_ggev)
-from .factor import choose_backend
+from .factor import FillOrdering, choose_backend
 from .erd import (Bordered, RigidBodyMass, absolute_shapes, erd_form_addition, erd_transform,
                   free_rigid_motion, rigid_body_mass_properties, rigid_body_vectors, rigid_transfer,
                   validate_components)
@@ -100,6 +100,13 @@ class ErdModel:
     rigid_body_mass: RigidBodyMass
     seconds: float
     C: Bordered | None = None            # viscous damping, ERD-transformed like the stiffness
+    # the fill ordering of the model's last sparse factorization of an m-block: the next one (K_mm, another
+    # case, a lower shift) skips the ordering when its pattern lies within (freefree.factor.FillOrdering)
+    fill_ordering: FillOrdering | None = field(default=None, repr=False)
+
+    def remember_ordering(self, factor) -> None:
+        """Keep ``factor``'s fill ordering for the model's later factorizations."""
+        self.fill_ordering = getattr(factor, "fill_ordering", None) or self.fill_ordering
 
     def stiffness(self, prestress: Sequence[str]) -> tuple[Bordered, float]:
         K = self.K
@@ -277,13 +284,14 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> C
         sigma = initial_shift(bare, eigen.shift_hz)
         with threadpool_limits(limits=eigen.threads):
             operator = BorderedShiftInvert(K, erd_model.M, sigma, choose_backend(eigen.backend),
-                                           symmetric=symmetric)
+                                           symmetric=symmetric, ordering=erd_model.fill_ordering)
+            erd_model.remember_ordering(operator.factor)
             phi = phi_mr_shifted(K, operator.solve_mm, sigma)
             phi_shared = phi is not None
         if phi is None:       # K_mm not positive definite: factorize it directly; the shifted factor stays
-            phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend)
+            phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend, ordering=erd_model.fill_ordering)
     else:
-        phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend)
+        phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend, ordering=erd_model.fill_ordering)
     # Rayleigh-Ritz on the rigid subspace: bounds of the pendulum eigenvalues that place the shift (of the
     # symmetric part, for a nonsymmetric K: there they only guide it)
     lam_rr = rigid_subspace_eigenvalues(K, erd_model.M, phi)
@@ -302,7 +310,7 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> C
     sol = lowest_modes(K, erd_model.M, eigen.n_modes, symmetric=symmetric, lambda_rr=lam_rr,
                        shift_hz=eigen.shift_hz, method=eigen.method, backend=eigen.backend, tol=eigen.tol,
                        operator=operator, left_vectors=eigen.left_vectors, algorithm=eigen.algorithm,
-                       block=eigen.block_size, threads=eigen.threads)
+                       block=eigen.block_size, threads=eigen.threads, ordering=erd_model.fill_ordering)
     # the shifted factor (one more per shift retry), plus a direct one of K_mm unless phi_mr came from it
     shifted = 0 if sol.solver.get("method") in ("dense", "dense-general") else \
         1 + int(sol.solver.get("shift_retries", 0))

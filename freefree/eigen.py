@@ -42,7 +42,7 @@ from threadpoolctl import threadpool_limits
 
 from .erd import Bordered
 from .errors import InputError, SolverError
-from .factor import check_memory, choose_backend, factorize
+from .factor import FillOrdering, check_memory, choose_backend, factorize
 from .krylov import RitzPairs, arnoldi_pairs, block_krylov_schur
 
 TWO_PI = 2.0 * np.pi
@@ -90,7 +90,7 @@ class BorderedShiftInvert:
     """
 
     def __init__(self, K: Bordered, M: Bordered, sigma: float, backend: str, _reuse=None,
-                 symmetric: bool = True):
+                 symmetric: bool = True, ordering: FillOrdering | None = None):
         self.sigma = sigma
         self.symmetric = symmetric
         self.A_rm = K.rm - sigma * M.rm
@@ -98,7 +98,8 @@ class BorderedShiftInvert:
         self.R = K.n_r
         t0 = time.perf_counter()
         if _reuse is None:
-            self.factor = factorize(sp.csr_matrix(K.mm - sigma * M.mm), symmetric=symmetric, backend=backend)
+            self.factor = factorize(sp.csr_matrix(K.mm - sigma * M.mm), symmetric=symmetric, backend=backend,
+                                    reuse=ordering)
             self.Z = np.asarray(self.factor.solve(self.A_mr)).reshape(self.A_mr.shape)
         else:
             self.factor, self.Z, _ = _reuse
@@ -223,14 +224,17 @@ def _dense_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, max_tries: 
 
 
 def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: str, tol: float,
-                      max_tries: int, settings: "KrylovSettings", operator: "BorderedShiftInvert | None" = None):
+                      max_tries: int, settings: "KrylovSettings", operator: "BorderedShiftInvert | None" = None,
+                      ordering: FillOrdering | None = None):
     """Shift-invert on (K - sigma M)^-1 M, the shift lowered until the Sturm count finds no eigenvalue
-    below it. Returns (lambda, V, sigma, operator, tries, solver record)."""
+    below it (each new factorization on the fill ordering of the one before). Returns (lambda, V, sigma,
+    operator, tries, solver record)."""
     for attempt in range(max_tries):
         if operator is not None and attempt == 0:
             op, sigma = operator, operator.sigma
         else:
-            op = BorderedShiftInvert(K, M, sigma, backend)
+            op = BorderedShiftInvert(K, M, sigma, backend, ordering=ordering)
+        ordering = op.factor.fill_ordering or ordering
         if op.n_negative:                      # Sturm count: eigenvalues below the shift
             sigma = sigma - 2.0 * abs(sigma) - 1.0
             continue
@@ -480,13 +484,15 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                  method: str = "auto", backend: str = "auto", tol: float = 0.0,
                  ncv: int | None = None, dense_max: int = DENSE_MAX, threads: int | None = 1,
                  max_tries: int = 8, operator: BorderedShiftInvert | None = None,
-                 left_vectors: bool = True, algorithm: str = "auto", block: int | None = None) -> EigenSolution:
+                 left_vectors: bool = True, algorithm: str = "auto", block: int | None = None,
+                 ordering: FillOrdering | None = None) -> EigenSolution:
     """The ``n_modes`` lowest modes of the ERD system (K, M).
 
     ``lambda_rr`` (Rayleigh-Ritz eigenvalues of the rigid subspace) or ``shift`` set sigma; ``method`` is
     "auto", "dense" or "lanczos" (the sparse shift-invert path, whatever its algorithm); ``backend`` the
     sparse factorization ("auto": PARDISO if installed, else SuperLU). ``threads`` limits the BLAS/MKL thread pools during the solve.
-    ``operator`` is a shift-invert operator already factorized for this (K, M).
+    ``operator`` is a shift-invert operator already factorized for this (K, M); ``ordering`` the fill
+    ordering of an earlier factorization of the model (:class:`freefree.factor.FillOrdering`).
     ``left_vectors``: a nonsymmetric K also gets its bi-orthonormal left modes (for a modal FRF).
     ``algorithm``: "auto" or "arpack" (ARPACK: eigsh, or eigs for a nonsymmetric pencil, one vector per
     pass) or "block" (block Krylov-Schur, ``block`` vectors per pass), see :class:`KrylovSettings`.
@@ -532,8 +538,9 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
         else:
             name = choose_backend(backend)
             lam, V, sigma_used, op, tries, record = _sparse_symmetric(K, M, n_modes, sigma, name, tol,
-                                                                      max_tries, settings, operator)
+                                                                      max_tries, settings, operator, ordering)
             info = {"method": "lanczos", "backend": op.factor.backend, "n_negative_pivots": op.n_negative,
+                    "fill_ordering_reused": bool(getattr(op.factor, "ordering_reused", False)),
                     "factor_nnz": op.factor.factor_nnz, "factor_seconds": op.factor_seconds, **record,
                     "block_passes": op.n_passes, "operator_solves": op.n_solves}
     lam, V, residual = _normalised(K, M, lam, V, sigma_used)

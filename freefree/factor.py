@@ -23,6 +23,7 @@ import os
 import sys
 import warnings
 import weakref
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -38,9 +39,35 @@ SUPERLU_FILL_GUESS = 4
 SUPERLU_INERTIA_MAX_NNZ = 30_000_000
 
 
+@dataclass(eq=False)
+class FillOrdering:
+    """The fill-reducing permutation (METIS nested dissection) one factorization computed, with the sparsity
+    pattern it was computed on, for the next factorization of a matrix whose pattern lies within it: K_mm
+    after K_mm - sigma M_mm, another prestress case of the same model, a lower shift. The ordering is the
+    larger part of the symbolic analysis: at 19k DOF PARDISO's phase 1 takes 0.59 s with METIS and 0.15 s
+    with the permutation given, of a 1.2 s factorization; the factor is the same (same fill, same solves
+    to round-off)."""
+
+    backend: str
+    perm: np.ndarray            # in the backend's own convention (PARDISO: 1-based)
+    pattern: sp.csr_matrix      # boolean: the entries the ordering was computed for
+
+    def covers(self, backend: str, pattern: sp.csr_matrix) -> bool:
+        """Whether this ordering serves a matrix of ``pattern`` on ``backend``: the same backend and size,
+        and no entry outside the pattern it was computed for (more entries would fill more)."""
+        if backend != self.backend or pattern.shape != self.pattern.shape:
+            return False
+        return (self.pattern + pattern).nnz == self.pattern.nnz
+
+
+def _pattern(indptr: np.ndarray, indices: np.ndarray, n: int) -> sp.csr_matrix:
+    return sp.csr_matrix((np.ones(indices.size, dtype=bool), indices, indptr), shape=(n, n))
+
+
 class Factor(Protocol):
     backend: str
     n_negative: int | None     # number of negative pivots (inertia) when the backend reports it
+    fill_ordering: FillOrdering | None     # the ordering a later factorization may reuse
 
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray: ...
 
@@ -100,7 +127,8 @@ class PardisoFactor:
 
     backend = "pardiso"
 
-    def __init__(self, A: sp.spmatrix, symmetric: bool, allow_perturbed: bool = False):
+    def __init__(self, A: sp.spmatrix, symmetric: bool, allow_perturbed: bool = False,
+                 reuse: FillOrdering | None = None):
         self._fn = _mkl_pardiso()
         self.dtype = np.complex128 if np.iscomplexobj(A.data if sp.issparse(A) else A) else np.float64
         A = sp.csr_matrix(A, dtype=self.dtype)
@@ -127,10 +155,21 @@ class PardisoFactor:
         self._iparm[10] = 0 if self.mtype == -2 else 1   # scaling and weighted matching, except for the
         self._iparm[12] = 0 if self.mtype == -2 else 1   # real symmetric (positive definite here) case
         self._iparm[17] = -1    # report nnz(factor)
-        self._perm = np.zeros(0, dtype=np.int32)
+        # a real symmetric matrix keeps its METIS ordering (iparm(5) = 2: returned in perm) for the next
+        # factorization of a pattern within this one, or takes the one given (iparm(5) = 1)
+        pattern = _pattern(A.indptr, A.indices, self.n) if self.mtype == -2 else None
+        self.ordering_reused = reuse is not None and pattern is not None and reuse.covers(self.backend, pattern)
+        if self.ordering_reused:
+            self._iparm[4], self._perm = 1, reuse.perm
+        elif pattern is not None:
+            self._iparm[4], self._perm = 2, np.zeros(self.n, dtype=np.int32)
+        else:
+            self._perm = np.zeros(0, dtype=np.int32)
         weakref.finalize(self, PardisoFactor._release, self._fn, self._pt, self.mtype)
         dummy = np.zeros((self.n, 1), dtype=self.dtype)
         self._call(11, dummy)                    # ordering and symbolic factorization
+        self.fill_ordering = reuse if self.ordering_reused else (
+            None if pattern is None else FillOrdering(self.backend, self._perm.copy(), pattern))
         # peak memory of the factorization in KB: max(iparm(15), iparm(16) + iparm(17))
         check_memory(1024 * max(int(self._iparm[14]), int(self._iparm[15]) + int(self._iparm[16])),
                      f"the PARDISO factor of a {self.n} x {self.n} sparse matrix")
@@ -210,16 +249,23 @@ class SuperLUFactor:
 
     backend = "superlu"
 
-    def __init__(self, A: sp.spmatrix, symmetric: bool, ordering: str = "auto"):
+    def __init__(self, A: sp.spmatrix, symmetric: bool, ordering: str = "auto",
+                 reuse: FillOrdering | None = None):
         A = sp.csc_matrix(A, dtype=float)
         self._perm = None
+        self.fill_ordering, self.ordering_reused = None, False
         if ordering == "auto":
             ordering = "metis" if symmetric and importlib.util.find_spec("pymetis") else "mmd"
         if symmetric and ordering == "metis":
-            self._perm = nested_dissection(A)
+            A.sort_indices()
+            pattern = _pattern(A.indptr, A.indices, A.shape[0])     # of A' = A: the same entries
+            self.ordering_reused = reuse is not None and reuse.covers(self.backend, pattern)
+            self._perm = reuse.perm if self.ordering_reused else nested_dissection(A)
             if self._perm is None:
                 ordering = "mmd"
             else:
+                self.fill_ordering = reuse if self.ordering_reused else \
+                    FillOrdering(self.backend, self._perm, pattern)
                 A = A[self._perm][:, self._perm].tocsc()
         self.ordering = ordering if symmetric else "colamd"      # splu's default for a general matrix
         try:
@@ -255,6 +301,9 @@ class DenseFactor:
     """LAPACK LDL'-free path for small matrices: Cholesky when positive definite, else LU."""
 
     backend = "dense"
+
+    fill_ordering = None
+    ordering_reused = False
 
     def __init__(self, A: np.ndarray, symmetric: bool):
         check_memory(8 * 2 * np.size(A), f"a dense {np.shape(A)[0]} x {np.shape(A)[1]} factorization")
@@ -317,10 +366,11 @@ def choose_backend(requested="auto"):
     return requested
 
 
-def factorize(A, *, symmetric: bool, backend="auto") -> Factor:
+def factorize(A, *, symmetric: bool, backend="auto", reuse: FillOrdering | None = None) -> Factor:
     """Factorize A once; ``solve`` then costs one pass over the factor per right-hand-side block.
     ``backend``: a name (:func:`choose_backend`) or a callable ``(A, symmetric) -> Factor`` (the benchmarks'
-    other candidates)."""
+    other candidates). ``reuse``: the fill ordering of an earlier factorization (``factor.fill_ordering``),
+    taken when it covers A's pattern (:class:`FillOrdering`), computed anew otherwise."""
     if callable(backend):
         return backend(A, symmetric)
     if not sp.issparse(A):
@@ -329,5 +379,5 @@ def factorize(A, *, symmetric: bool, backend="auto") -> Factor:
     if name == "dense":
         return DenseFactor(A.toarray(), symmetric)
     if name == "pardiso":
-        return PardisoFactor(A, symmetric)
-    return SuperLUFactor(A, symmetric)
+        return PardisoFactor(A, symmetric, reuse=reuse)
+    return SuperLUFactor(A, symmetric, reuse=reuse)
