@@ -51,6 +51,22 @@ def wait_css(driver, selector, timeout=30):
     return wait(driver, lambda d: all_css(d, selector) and all_css(d, selector)[0], timeout, selector)
 
 
+def click_css(driver, selector, timeout=30):
+    """Click the first element that matches, finding it again when the live job list re-rendered it
+    between finding and clicking (a stale element)."""
+    from selenium.common.exceptions import StaleElementReferenceException
+
+    def clicked(d):
+        try:
+            found = all_css(d, selector)
+            if found:
+                found[0].click()
+            return bool(found)
+        except StaleElementReferenceException:
+            return False
+    wait(driver, clicked, timeout, selector)
+
+
 def downloaded(folder: Path, suffix: str, timeout=30) -> Path:
     """The newest finished download with that suffix."""
     t0 = time.monotonic()
@@ -228,7 +244,7 @@ def test_cancel_from_the_job_list(browser, portal_server, make_client):
     if all_css(d, "#api-key"):
         by_css(d, "#api-key").send_keys(KEYS["alice"] + "\n")
     row = f'#job-table tr[data-id="{job["id"]}"]'
-    wait_css(d, f'{row}[data-status="queued"] button').click()
+    click_css(d, f'{row}[data-status="queued"] button')
     wait(d, lambda d: all_css(d, f'{row}[data-status="cancelled"]'), what="cancelled in the list")
     assert c.get(f"/v1/jobs/{job['id']}", headers=headers).json()["status"] == "cancelled"
 
