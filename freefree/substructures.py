@@ -36,7 +36,7 @@ array([[ 1., -1.,  0.],
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
@@ -173,6 +173,31 @@ def reduced_cb(sub: SubstructureInput, backend: str = "auto", blocks: bool = Fal
         raise InputError(f"substructure {sub.name!r}: {exc}") from None
 
 
+@dataclass
+class ReducedPart:
+    """What reducing one full part in a job gives: its CB model (the ERD-form blocks taken out of it) and,
+    for a part with an ``erd_stiffness``, that addition in the CB coordinates. It depends only on the part's
+    matrices, its reduce settings, its fluid set and ERD form, the backend and ``blocks`` (whether the system
+    types modes by mass blocks), so it can be computed apart (another process) and kept for a later job."""
+
+    cb: CBModel
+    erd_form: Optional[sp.csr_matrix] = None
+
+
+def reduce_part(sub: SubstructureInput, backend: str = "auto", blocks: bool = False) -> ReducedPart:
+    """Reduce the full part ``sub`` (its ``reduce`` settings): :func:`reduced_cb` and, with an
+    ``erd_stiffness``, :func:`reduced_erd_form`; what :func:`assemble_system` does to each such part."""
+    _check_size(sub)
+    cb = reduced_cb(sub, backend, blocks=blocks)
+    return ReducedPart(cb, None if sub.erd_stiffness is None else reduced_erd_form(sub, cb))
+
+
+def needs_blocks(subs: Sequence[SubstructureInput]) -> bool:
+    """Whether the system's modes are typed by mass blocks carried through the reductions (a fluid set
+    inside a reduced part, or a received part's stored blocks): then every reduction carries its blocks."""
+    return any((s.fluid_set and s.reduce is not None) or s.fluid_blocks is not None for s in subs)
+
+
 def received_cb(sub: SubstructureInput) -> CBModel:
     """A CB model as uploaded: boundary rows first (physical DOF), then one scalar point per modal
     coordinate (component 0); K^g and damping in the same CB coordinates."""
@@ -223,11 +248,13 @@ def cb_damping(cb: CBModel) -> Optional[np.ndarray]:
     return B
 
 
-def _assembly_entry(sub: SubstructureInput, backend: str,
-                    blocks: bool) -> tuple[Substructure, Optional[CBModel], Optional[sp.csr_matrix]]:
+def _assembly_entry(sub: SubstructureInput, backend: str, blocks: bool,
+                    reduced: Optional[ReducedPart] = None) -> tuple[Substructure, Optional[CBModel],
+                                                                    Optional[sp.csr_matrix]]:
     """The substructure as the assembly takes it, its CB model (if reduced) and its ERD-form addition in
     the coordinates the assembly maps (if any); with ``blocks`` it carries its fluid and structure mass
-    blocks (reduced with the CB model's T where it is reduced)."""
+    blocks (reduced with the CB model's T where it is reduced). ``reduced``: the part's reduction made
+    already (:func:`reduce_part`, with the same ``blocks``), used instead of reducing it here."""
     _check_size(sub)
     if sub.form == "cb" and sub.fluid_set:
         raise InputError(f"substructure {sub.name!r}: a fluid_set needs the physical fluid DOF, which an uploaded "
@@ -240,10 +267,13 @@ def _assembly_entry(sub: SubstructureInput, backend: str,
             extra.update(energy_blocks(sub))
         erd_form = None if sub.erd_stiffness is None else checked_erd_form(sub)
         return Substructure(name=sub.name, K=sub.K, M=sub.M, dofs=sub.dofs, extra=extra), None, erd_form
-    cb = received_cb(sub) if sub.form == "cb" else reduced_cb(sub, backend, blocks=blocks)
-    erd_form = None
-    if sub.erd_stiffness is not None:
-        erd_form = checked_erd_form(sub) if sub.form == "cb" else reduced_erd_form(sub, cb)
+    if sub.form == "cb":
+        cb = received_cb(sub)
+        erd_form = None if sub.erd_stiffness is None else checked_erd_form(sub)
+    else:
+        part = reduced if reduced is not None else reduce_part(sub, backend, blocks)
+        # a copy: the blocks leave its extra matrices below, and a kept reduction may serve again
+        cb, erd_form = replace(part.cb, extra=dict(part.cb.extra), name=sub.name), part.erd_form
     B = cb_damping(cb)
     extra = {} if B is None else {VISCOUS: B}
     if blocks and sub.form == "cb":          # its stored blocks; none: all of it is structure
@@ -268,16 +298,18 @@ def _summary(sub: SubstructureInput, cb: Optional[CBModel], rows: np.ndarray) ->
 
 
 def assemble_system(subs: Sequence[SubstructureInput], *, backend: str = "auto",
-                    position_tol: float = 1e-6) -> System:
+                    position_tol: float = 1e-6, reduced: Optional[Mapping[str, ReducedPart]] = None) -> System:
     """Reduce what asks for it, then assemble every substructure at its shared grids (ids and coordinates
-    must agree, else an InputError names the grid); K^g assembled per prestress name, damping summed."""
+    must agree, else an InputError names the grid); K^g assembled per prestress name, damping summed.
+    ``reduced``: part name -> its reduction made already (:func:`reduce_part` with ``blocks`` =
+    :func:`needs_blocks` of ``subs``), for the parts reduced elsewhere or kept from an earlier job."""
     if not subs:
         raise InputError("substructures: none given")
     entries, cbs, erd_forms = [], {}, []
     # a fluid set inside a reduced part: type the modes from mass blocks carried through the reduction
-    blocks = any((s.fluid_set and s.reduce is not None) or s.fluid_blocks is not None for s in subs)
+    blocks = needs_blocks(subs)
     for sub in subs:
-        entry, cb, erd_form = _assembly_entry(sub, backend, blocks)
+        entry, cb, erd_form = _assembly_entry(sub, backend, blocks, (reduced or {}).get(sub.name))
         entries.append(entry)
         if cb is not None:
             cbs[sub.name] = cb
@@ -384,6 +416,6 @@ def substructure_dof_otm(assembly: Assembly, name: str, n_dof: int, dof: Sequenc
     return sp.csr_matrix(A)
 
 
-__all__ = ["substructure_dof_otm", "erd_form_sum", "ReduceSettings", "SubstructureInput", "System", "reduced_cb", "received_cb", "cb_damping",
+__all__ = ["ReducedPart", "reduce_part", "needs_blocks", "substructure_dof_otm", "erd_form_sum", "ReduceSettings", "SubstructureInput", "System", "reduced_cb", "received_cb", "cb_damping",
            "assemble_system",
            "interface_force_otm", "VISCOUS"]

@@ -63,15 +63,19 @@ def load_input(key: str, ref: MatrixRef, resolve: Resolver, inputs: dict) -> tup
     return value, label
 
 
-def load_inputs(spec: JobSpec, resolve: Resolver) -> tuple[dict[str, dict], dict[str, object], dict[str, dict]]:
-    """Read every referenced input: the matrices per part ("model" or "substructures[<name>]"), the FRF
-    output matrices (OTMs) by output name, and each input's provenance (reference, sha256)."""
+def load_inputs(spec: JobSpec, resolve: Resolver,
+                only: Optional[str] = None) -> tuple[dict[str, dict], dict[str, object], dict[str, dict]]:
+    """Read every referenced input (with ``only``, those of that part alone): the matrices per part
+    ("model" or "substructures[<name>]"), the FRF output matrices (OTMs) by output name, and each input's
+    provenance (reference, sha256)."""
     inputs: dict[str, dict] = {}
     parts: dict[str, dict] = {}
     otms: dict[str, object] = {}
     for key, ref in spec.references().items():
-        value, label = load_input(key, ref, resolve, inputs)
         head, rest = split_reference_key(key)
+        if only is not None and head != only:
+            continue
+        value, label = load_input(key, ref, resolve, inputs)
         if head == "frf":                                    # outputs[<name>].otm
             otms[rest[len("outputs["):-len("].otm")]] = value
         else:
@@ -79,3 +83,13 @@ def load_inputs(spec: JobSpec, resolve: Resolver) -> tuple[dict[str, dict], dict
             parts[head].setdefault("_labels", {})[rest] = label
     return parts, otms, inputs
 
+
+def input_sha256(spec: JobSpec, resolve: Resolver) -> Callable[[str], str]:
+    """The sha256 of the file a reference key of ``spec`` names, without reading it where it is known (an
+    upload is hashed as it is stored)."""
+    refs = spec.references()
+
+    def sha256_of(key: str) -> str:
+        r = resolve(key, refs[key])
+        return r.sha256 or sha256_file(r.path)
+    return sha256_of

@@ -25,10 +25,12 @@ from freefree.formats.drawing import Drawing
 from freefree.modelcheck import check_cb
 from freefree.shapes import encode as encode_shapes
 from freefree.shapes import mode_shapes
-from freefree.substructures import FLUID_BLOCK, STRUCTURE_BLOCK, reduced_cb, reduced_erd_form
+from freefree.substructures import (FLUID_BLOCK, STRUCTURE_BLOCK, ReducedPart, reduce_part, reduced_cb,
+                                    reduced_erd_form)
 from jobs.inputs import Resolver, load_input, load_inputs
 from jobs.stored import cb_files
-from jobs.translate import case_specs, eigen_settings, erd_settings, frf_settings, load_model, substructure_input
+from jobs.translate import (ReduceFn, case_specs, eigen_settings, erd_settings, fresh_reduction, frf_settings,
+                            load_model, spec_needs_blocks, substructure_input)
 from schemas.spec import JobSpec
 
 Progress = Callable[[str, float], None]
@@ -51,14 +53,16 @@ def _versions() -> dict[str, Optional[str]]:
 
 def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = None,
             max_frequencies: int = DEFAULT_MAX_FREQUENCIES, frf_chunk: Optional[tuple[int, int]] = None,
-            output_dir: Optional[Path] = None, shapes_sink: Optional[ShapesSink] = None) -> dict:
+            output_dir: Optional[Path] = None, shapes_sink: Optional[ShapesSink] = None,
+            reduce: ReduceFn = fresh_reduction) -> dict:
     """Run the spec; the result JSON. An analysis job: every case (modes, control, frequency response;
     with ``eigen.shapes`` and a ``shapes_sink``, the mode shapes at every grid, :func:`case_shapes`);
     a reduce job (:func:`run_reduction`): the CB model's matrices written to ``output_dir``; a liquid job
     (:func:`run_liquid`): the liquid's matrices written there.
 
     ``frf_chunk`` = (i, n): compute the frequency response on chunk i of n of the grid only (a partial result,
-    joined with the others by :func:`join_chunks`)."""
+    joined with the others by :func:`join_chunks`). ``reduce``: how each part reduced in the job gets its
+    reduction (:data:`jobs.translate.ReduceFn`; by default it is reduced now)."""
     t0 = time.perf_counter()
     report = progress or (lambda stage, fraction: None)
     if spec.type == "reduce":
@@ -66,7 +70,7 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
     if spec.type == "liquid":
         return run_liquid(spec, resolve, output_dir, report=report)
     report("loading inputs", 0.0)
-    loaded = load_model(spec, resolve)
+    loaded = load_model(spec, resolve, reduce)
     model, inputs, summaries = loaded.model, loaded.inputs, loaded.summaries
     response = frf_settings(spec, loaded.otms, max_frequencies, frf_chunk)
     report("ERD transformation", 0.1)
@@ -158,6 +162,16 @@ def run_reduction(spec: JobSpec, resolve: Resolver, output_dir: Optional[Path], 
             "files": {k: str(v) for k, v in files.items()},
             "substructure_template": template,
             "provenance": _provenance(spec, inputs, t0)}
+
+
+def reduce_job_part(spec: JobSpec, resolve: Resolver, name: str) -> ReducedPart:
+    """The reduction of part ``name`` of an analysis job, from that part's inputs alone: the work of one
+    worker task when a job's parts are reduced side by side; the task that assembles uses it as it would
+    its own (:func:`freefree.substructures.reduce_part` with the system's ``blocks``)."""
+    head = f"substructures[{name}]"
+    parts, _, _ = load_inputs(spec, resolve, only=head)
+    sub_spec = next(s for s in spec.substructures if s.name == name)
+    return reduce_part(substructure_input(sub_spec, parts[head]), spec.eigen.backend, spec_needs_blocks(spec))
 
 
 def build_liquid(spec: JobSpec, resolve: Resolver, inputs: dict):

@@ -6,15 +6,65 @@ settings of :mod:`freefree.analysis`; :func:`substructure_input` those of :mod:`
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Mapping, Optional
 
 from freefree import analysis
 from freefree.formats.drawing import Drawing
-from freefree.substructures import (ReduceSettings, SubstructureInput, assemble_system, interface_force_otm,
-                                    substructure_dof_otm)
+from freefree.substructures import (ReducedPart, ReduceSettings, SubstructureInput, assemble_system,
+                                    interface_force_otm, reduce_part, substructure_dof_otm)
 from jobs.inputs import Resolver, load_inputs
-from schemas.spec import JobSpec
+from schemas.spec import JobSpec, split_reference_key
+
+# how a job gets the reduction of one of its parts: (the part, its reduction key, a thunk that reduces it)
+# -> (the reduction, whether it was kept from earlier rather than made now). The CLI reduces every time
+# (:func:`fresh_reduction`); the worker looks the key up among the owner's kept reductions first
+# (:class:`jobs.reductions.KeptReductions`).
+ReduceFn = Callable[[SubstructureInput, str, Callable[[], ReducedPart]], tuple[ReducedPart, bool]]
+KEY_VERSION = 1          # part of every reduction key: a change of what a reduction holds changes every key
+
+
+def fresh_reduction(sub: SubstructureInput, key: str, reduce: Callable[[], ReducedPart]) -> tuple[ReducedPart, bool]:
+    """A :data:`ReduceFn` that keeps nothing: every part is reduced now."""
+    return reduce(), False
+
+
+def parts_reduced_in_job(spec: JobSpec) -> list[str]:
+    """The names of an analysis job's parts that the job reduces (full, with ``reduce``), in spec order."""
+    return [s.name for s in (spec.substructures or []) if s.reduce is not None] if spec.type == "analysis" else []
+
+
+def spec_needs_blocks(spec: JobSpec) -> bool:
+    """:func:`freefree.substructures.needs_blocks` read off the spec, before any matrix is loaded (a fluid set
+    in a part reduced in the job, or a received part's stored mass blocks)."""
+    return any((s.fluid_set and s.reduce is not None) or s.fluid_block is not None for s in spec.substructures or [])
+
+
+def part_hashes(spec: JobSpec, name: str, sha256_of: Callable[[str], str]) -> dict[str, list]:
+    """{field: [sha256 of its file, the matrix's name in it or None]} of part ``name``'s inputs (its drawing
+    left out: viewers only); ``sha256_of(reference key)`` gives a file's hash."""
+    out = {}
+    for key, ref in spec.references().items():
+        head, field = split_reference_key(key)
+        if head == f"substructures[{name}]" and field != "drawing":
+            out[field] = [sha256_of(key), ref.name]
+    return out
+
+
+def reduction_key(spec: JobSpec, name: str, hashes: Mapping[str, list]) -> str:
+    """The key of part ``name``'s reduction: the sha256 of the canonical JSON (sorted keys, no spaces) of
+    its inputs' hashes (:func:`part_hashes`), its reduce settings and what else the reduction depends on
+    (its fluid set, ERD form, the eigen backend, whether mass blocks are carried). Equal keys, equal
+    reductions; the part's name is not in it (a reduction kept under one name serves another)."""
+    sub = next(s for s in spec.substructures if s.name == name)
+    doc = {"version": KEY_VERSION, "inputs": dict(hashes), "reduce": sub.reduce.model_dump(mode="json"),
+           "fluid_set": sub.fluid_set and [list(d) for d in sub.fluid_set],
+           "erd": [sub.erd_point and list(sub.erd_point), sub.erd_components], "n_erd": len(sub.erd_components or []),
+           "backend": spec.eigen.backend, "blocks": spec_needs_blocks(spec)}
+    canonical = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
 
 
 def _matrices_of(mats: dict) -> dict:
@@ -62,8 +112,9 @@ def _drawing(parts: dict[str, dict]) -> Optional[Drawing]:
     return sum(found[1:], found[0]) if found else None
 
 
-def load_model(spec: JobSpec, resolve: Resolver) -> LoadedModel:
-    """Read the inputs of an analysis job and build its model (:class:`LoadedModel`)."""
+def load_model(spec: JobSpec, resolve: Resolver, reduce: ReduceFn = fresh_reduction) -> LoadedModel:
+    """Read the inputs of an analysis job and build its model (:class:`LoadedModel`); each part reduced in
+    the job comes from ``reduce`` (its summary says whether it was ``reused`` and its ``key``)."""
     parts, otms, inputs = load_inputs(spec, resolve)
     if spec.model is not None:
         mats = parts["model"]
@@ -75,8 +126,17 @@ def load_model(spec: JobSpec, resolve: Resolver) -> LoadedModel:
             fluid_set=[tuple(d) for d in spec.model.fluid_set] if spec.model.fluid_set else None,
             labels=mats["_labels"])
         return LoadedModel(model, otms, inputs, None, _drawing(parts))
-    system = assemble_system([substructure_input(s, parts[f"substructures[{s.name}]"]) for s in spec.substructures],
-                             backend=spec.eigen.backend)
+    subs = [substructure_input(s, parts[f"substructures[{s.name}]"]) for s in spec.substructures]
+    reduced, kept = {}, {}
+    for sub in subs:
+        if sub.form == "full" and sub.reduce is not None:
+            key = reduction_key(spec, sub.name, part_hashes(spec, sub.name, lambda k: inputs[k]["sha256"]))
+            reduced[sub.name], reused = reduce(sub, key, lambda sub=sub: reduce_part(
+                sub, spec.eigen.backend, spec_needs_blocks(spec)))
+            kept[sub.name] = {"reused": reused, "key": key}
+    system = assemble_system(subs, backend=spec.eigen.backend, reduced=reduced)
+    for name, how in kept.items():
+        system.summaries[name].update(how)
     for o in (spec.frf.outputs if spec.frf is not None else []):
         if o.substructure_dof is not None:
             otms[o.name] = substructure_dof_otm(system.assembly, o.substructure_dof.substructure,
