@@ -1,8 +1,9 @@
 """Running one delivered job or chunk message: the worker's side of the lifecycle, free of Celery.
 
 :func:`execute` takes a job (:func:`jobs.lifecycle.start`), runs it (:func:`jobs.runners.run_job`) with a
-heartbeat beside it, stores its result and records how it ended; a direct frequency response with
-``frf.chunks`` = n > 1 is sent as n chunk messages instead (:func:`execute_chunk`), and the last chunk to
+heartbeat beside it, stores its result and records how it ended; a job split into n > 1 chunks (a direct
+frequency response with ``frf.chunks`` = n, or an analysis with two or more parts to reduce: one chunk per
+part, :mod:`jobs.chunks`) is sent as n chunk messages instead (:func:`execute_chunk`), and the last chunk to
 finish joins them. The Celery tasks of :mod:`worker.tasks` only call these two functions.
 """
 from __future__ import annotations
@@ -15,6 +16,8 @@ import socket
 import subprocess
 import sys
 import threading
+from dataclasses import dataclass
+import time
 from pathlib import Path
 from typing import Callable, Optional
 from urllib.parse import quote
@@ -23,13 +26,15 @@ from pydantic import ValidationError
 
 from freefree.errors import InputError, SolverError
 from jobs import lifecycle
-from jobs.chunks import frf_chunks_of
-from jobs.inputs import store_resolver
+from jobs.chunks import ChunkKind, Split, chunk_kind, split_of
+from jobs.inputs import input_sha256, store_resolver
 from jobs.lifecycle import StartAction
-from jobs.runners import join_chunks, run_job, to_json_ready
+from jobs.reductions import KeptReductions, Reductions
+from jobs.runners import join_chunks, reduce_job_part, run_job, to_json_ready
 from jobs.status import JobStatus
 from jobs.store import Store
 from jobs.stored import STORING_TYPES, finish_stored, store_cb_files
+from jobs.translate import part_hashes, parts_reduced_in_job, reduction_key
 from schemas.spec import JobSpec, parse_spec
 
 log = logging.getLogger("freefree.worker")
@@ -157,13 +162,17 @@ def shapes_sink(store: Store, job_id: str):
     return put
 
 
-def _run(store: Store, rec: dict, spec: JobSpec, max_frequencies: int, max_stored_bytes: int = 0) -> dict:
+def _run(store: Store, rec: dict, spec: JobSpec, max_frequencies: int, max_stored_bytes: int = 0,
+         reused: Optional[dict[str, bool]] = None) -> dict:
     """The job's result JSON; the matrices a reduce or liquid job writes become the owner's stored matrices
-    (a redelivered run first drops those its lost run stored)."""
+    (a redelivered run first drops those its lost run stored). The parts an analysis job reduces are taken
+    from the owner's kept reductions where their keys are kept, and kept otherwise (``reused``: what the
+    tasks that reduced them side by side found, :class:`jobs.reductions.KeptReductions`)."""
     resolve, progress = store_resolver(store, rec["owner"]), _progress(store, rec["id"], True)
     if spec.type not in STORING_TYPES:
+        kept = KeptReductions(Reductions(store), rec["owner"], rec["id"], reused or {})
         return to_json_ready(run_job(spec, resolve, progress, max_frequencies=max_frequencies,
-                                     shapes_sink=shapes_sink(store, rec["id"])))
+                                     shapes_sink=shapes_sink(store, rec["id"]), reduce=kept))
     work = store.uploads / f"{rec['id']}.out"
     shutil.rmtree(work, ignore_errors=True)
     store.drop_job_matrices(rec["owner"], rec["id"])
@@ -175,14 +184,36 @@ def _run(store: Store, rec: dict, spec: JobSpec, max_frequencies: int, max_store
         shutil.rmtree(work, ignore_errors=True)
 
 
+def _reduction_keys(store: Store, rec: dict, spec: JobSpec) -> dict[str, str]:
+    """Part name -> reduction key of the parts the job reduces (from the inputs' recorded hashes)."""
+    sha256_of = input_sha256(spec, store_resolver(store, rec["owner"]))
+    return {name: reduction_key(spec, name, part_hashes(spec, name, sha256_of)) for name in parts_reduced_in_job(spec)}
+
+
+def _split(store: Store, rec: dict, spec: JobSpec) -> Split:
+    """How the job runs: as its record says once its chunks were sent; else one task per part to reduce
+    when two or more of its parts are not kept yet, else the frequency-response chunks of its spec."""
+    if rec.get("chunks"):
+        return Split(chunk_kind(rec), int(rec["chunks"]["of"]))
+    parts = parts_reduced_in_job(spec)
+    if len(parts) < 2:
+        return split_of(spec, len(parts), 0)
+    keys, error = _classified(lambda: _reduction_keys(store, rec, spec), rec["id"])
+    if error is not None:            # a missing input: the one-task run reports it
+        return Split(ChunkKind.FRF, 1)
+    kept = Reductions(store)
+    return split_of(spec, len(parts), sum(kept.kept(rec["owner"], k) is None for k in keys.values()))
+
+
 def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: float,
             max_frequencies: int = 10_000, dispatch_chunk: Optional[DispatchChunk] = None,
             max_stored_bytes: int = 0, time_limits: tuple[type[BaseException], ...] = ()) -> str:
     """Run one job; return its final (or current) status.
 
-    A direct FRF with ``frf.chunks`` = n > 1 and a ``dispatch_chunk`` is not run here: n chunk messages are
-    sent (:func:`execute_chunk`), and the last one to finish joins them into the result. ``time_limits``:
-    the exceptions that mean the job passed its soft time limit."""
+    With a ``dispatch_chunk``, a job split into n > 1 chunks (:func:`_split`: its parts' reductions, or the
+    chunks of a direct FRF) is not run here: n chunk messages are sent (:func:`execute_chunk`), and the last
+    one to finish joins them into the result. ``time_limits``: the exceptions that mean the job passed its
+    soft time limit."""
     started = lifecycle.start(store, job_id, runner=this_runner(), host=this_host(), max_attempts=max_attempts)
     rec = started.record
     if rec is None:
@@ -192,9 +223,12 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
         log.info("job %s: %s, not running it", job_id, rec["status"])
         return rec["status"]
     spec, error = _classified(lambda: parse_spec(rec["spec"]), job_id)
-    if error is None and dispatch_chunk is not None and frf_chunks_of(spec) > 1:
-        return _dispatch_chunks(store, job_id, frf_chunks_of(spec), dispatch_chunk,
-                                resend_started=started.action is StartAction.RUN)
+    if error is None and dispatch_chunk is not None:
+        split = _split(store, rec, spec)
+        if split.n > 1:
+            return _dispatch_chunks(store, rec, spec, split, dispatch_chunk,
+                                    resend_started=started.action is StartAction.RUN,
+                                    limits=Limits(heartbeat_seconds, max_frequencies, time_limits))
     stop = Heartbeat(store, job_id, heartbeat_seconds)
     status = JobStatus.CANCELLED.value
     try:
@@ -213,33 +247,78 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
                 store.drop_job_matrices(rec["owner"], job_id)      # failed, cancelled or not stored
 
 
-def _dispatch_chunks(store: Store, job_id: str, n: int, dispatch_chunk: DispatchChunk,
-                     resend_started: bool = True) -> str:
+@dataclass(frozen=True)
+class Limits:
+    """The worker's settings a join runs under."""
+    heartbeat_seconds: float = 10.0
+    max_frequencies: int = 10_000
+    time_limits: tuple[type[BaseException], ...] = ()
+
+
+def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Split, dispatch_chunk: DispatchChunk,
+                     resend_started: bool = True, limits: Limits = Limits()) -> str:
     """Send the chunks not done yet and leave the job running; when every chunk is done but the join was
-    lost with its worker, join here (see :func:`jobs.lifecycle.mark_chunks_sent`)."""
-    rec = lifecycle.mark_chunks_sent(store, job_id, n, resend_started)
+    lost with its worker, join here, beating (see :func:`jobs.lifecycle.mark_chunks_sent`)."""
+    job_id, n = rec["id"], split.n
+    rec = lifecycle.mark_chunks_sent(store, job_id, split, resend_started)
     if rec is None or rec["status"] != JobStatus.RUNNING.value:
         return "unknown" if rec is None else rec["status"]
     if len(rec["chunks"]["done"]) == n:
-        return _join(store, job_id, n)
+        stop = Heartbeat(store, job_id, limits.heartbeat_seconds)
+        try:
+            return _join(store, rec, spec, n, max_frequencies=limits.max_frequencies, time_limits=limits.time_limits)
+        except JobCancelled:
+            return JobStatus.CANCELLED.value
+        finally:
+            stop.set()
     for i in range(n):
         if i not in rec["chunks"]["started"]:
             dispatch_chunk(job_id, i, n)
     return JobStatus.RUNNING.value
 
 
-def _join(store: Store, job_id: str, n: int) -> str:
-    result, error = _classified(lambda: join_chunks([store.get_partial(job_id, i) for i in range(n)]), job_id)
+def _join(store: Store, rec: dict, spec: JobSpec, n: int, *, max_frequencies: int,
+          time_limits: tuple[type[BaseException], ...] = ()) -> str:
+    """Join the job's ``n`` done chunks into its result and record how it ended: the FRF chunks' partial
+    results concatenated (:func:`jobs.runners.join_chunks`), or the system assembled from the reductions
+    the chunks kept and analysed (the whole analysis runs here)."""
+    job_id = rec["id"]
+    partials = [store.get_partial(job_id, i) for i in range(n)]
+    if chunk_kind(rec) is ChunkKind.FRF:
+        result, error = _classified(lambda: join_chunks(partials), job_id)
+    else:
+        reused = {p["key"]: p["reused"] for p in partials if p is not None}
+        result, error = _classified(lambda: _run(store, rec, spec, max_frequencies, reused=reused), job_id,
+                                    time_limits)
     status = _finish(store, job_id, result, error)
     store.drop_partials(job_id)
     return status
 
 
+def _chunk_result(store: Store, rec: dict, spec: JobSpec, chunk: int, n: int, max_frequencies: int) -> dict:
+    """What chunk ``chunk`` of ``n`` computes, as its partial result: its share of the frequency grid, or
+    its part's reduction kept in the store ({"part", "key", "reused", "seconds"})."""
+    resolve, job_id = store_resolver(store, rec["owner"]), rec["id"]
+    if chunk_kind(rec) is ChunkKind.FRF:
+        return to_json_ready(run_job(spec, resolve, _progress(store, job_id, False), max_frequencies=max_frequencies,
+                                     frf_chunk=(chunk, n), shapes_sink=shapes_sink(store, job_id) if chunk == 0
+                                     else None))
+    t0 = time.perf_counter()
+    name = parts_reduced_in_job(spec)[chunk]
+    key = reduction_key(spec, name, part_hashes(spec, name, input_sha256(spec, resolve)))
+    got = KeptReductions(Reductions(store), rec["owner"], job_id).take_or_reduce(
+        key, lambda: reduce_job_part(spec, resolve, name))
+    if got.made:
+        hold("reduction-kept")
+    return {"partial": {"chunk": chunk, "of": n}, "part": name, "key": key, "reused": got.reused,
+            "seconds": time.perf_counter() - t0}
+
+
 def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_seconds: float,
                   max_frequencies: int = 10_000, time_limits: tuple[type[BaseException], ...] = ()) -> str:
-    """Solve chunk ``chunk`` of ``n`` of a job's direct FRF; the last chunk to finish joins the partial
-    results (:func:`jobs.chunks.join_chunks`) and stores the job's result. A redelivered chunk whose worker
-    died on this host runs again at once."""
+    """Run chunk ``chunk`` of ``n`` of a chunked job (:func:`_chunk_result`); the last chunk to finish joins
+    them (:func:`_join`) and stores the job's result. A redelivered chunk whose worker died on this host runs
+    again at once (a reduction it kept before it died is taken, not made again)."""
     claim = store.claim_chunk(job_id, chunk, this_runner(), this_host())
     rec = claim.record
     if not claim.run:
@@ -251,10 +330,8 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
     stop = Heartbeat(store, job_id, heartbeat_seconds)
     try:
         spec = parse_spec(rec["spec"])
-        part, error = _classified(lambda: to_json_ready(run_job(
-            spec, store_resolver(store, rec["owner"]), _progress(store, job_id, False),
-            max_frequencies=max_frequencies, frf_chunk=(chunk, n),
-            shapes_sink=shapes_sink(store, job_id) if chunk == 0 else None)), job_id, time_limits)
+        part, error = _classified(lambda: _chunk_result(store, rec, spec, chunk, n, max_frequencies), job_id,
+                                  time_limits)
         if error is not None:
             store.drop_partials(job_id)
             store.drop_shapes(job_id)
@@ -265,9 +342,21 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
             if done.record["status"] == JobStatus.CANCELLED.value:
                 store.drop_partials(job_id)
             return done.record["status"]
-        return _join(store, job_id, n)
+        hold("chunks-done")
+        return _join(store, done.record, spec, n, max_frequencies=max_frequencies, time_limits=time_limits)
     except JobCancelled:
         store.drop_partials(job_id)
         return JobStatus.CANCELLED.value
     finally:
         stop.set()
+
+
+def hold(point: str) -> None:
+    """A test hook at a crash window: with ``FREEFREE_HOLD_AT`` = "<point>:<seconds>" the process logs that
+    it holds at ``point`` (with its pid) and waits there, so that a test can kill it inside the window
+    (after a reduction is kept and before its chunk is marked done: "reduction-kept"; after every chunk is
+    done and before the join's result is written: "chunks-done"). Unset, it does nothing."""
+    where, _, seconds = os.environ.get("FREEFREE_HOLD_AT", "").partition(":")
+    if where == point:
+        log.warning("holding at %s (pid %d) for %s s", point, os.getpid(), seconds)
+        time.sleep(float(seconds or 30))

@@ -20,7 +20,7 @@ import logging
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
-from jobs.chunks import chunks_overdue, chunks_waiting
+from jobs.chunks import Split, chunk_kind, chunks_overdue, chunks_waiting
 from jobs.clock import now, parse_time
 from jobs.outbox import Enqueue, send
 from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
@@ -198,18 +198,21 @@ def reap(store: Store, job_id: str, *, stale_after: float, max_attempts: int, en
     return "requeued"
 
 
-# -- frequency-response chunks ------------------------------------------------------------------------
-def mark_chunks_sent(store: Store, job_id: str, n: int, resend_started: bool) -> Optional[dict]:
-    """Record that the job's ``n`` chunks not done are being sent; a first run or a requeued job (its
-    chunks' workers lost) sends every chunk not done, a re-dispatch of a running job (chunks that waited
-    too long) only those never started. The record as it now stands."""
+# -- chunks (frequency-response chunks, or one reduction per part) -----------------------------------
+def mark_chunks_sent(store: Store, job_id: str, split: Split, resend_started: bool) -> Optional[dict]:
+    """Record that the job's ``split.n`` chunks (of ``split.kind``) not done are being sent; a first run or a
+    requeued job (its chunks' workers lost) sends every chunk not done, a re-dispatch of a running job
+    (chunks that waited too long) only those never started. The record as it now stands."""
+    n, kind = split.n, split.kind.value
+
     def decide(rec: dict) -> Decision:
         chunks = rec.get("chunks") or {}
         done = sorted(set(chunks.get("done", [])))
         started = sorted(set(done) | (set() if resend_started else set(chunks.get("started", []))))
         return Decision(Change((RUNNING,), {
-            "chunks": {"of": n, "done": done, "started": started, "dispatched_at": now()}, "joining": False,
-            "heartbeat_at": now(), "progress": chunk_progress(len(done), n)}, expect=(("chunks", rec.get("chunks")),)))
+            "chunks": {"of": n, "done": done, "started": started, "dispatched_at": now(), "kind": kind},
+            "joining": False, "heartbeat_at": now(), "progress": chunk_progress(len(done), n, kind)},
+            expect=(("chunks", rec.get("chunks")),)))
     return _decide_and_apply(store, job_id, decide).record
 
 
@@ -222,7 +225,7 @@ def redispatch_chunks(store: Store, job_id: str, *, wait_limit: float, enqueue: 
         undo = {"chunks": rec["chunks"], "progress": rec["progress"]}
         return Decision(Change((RUNNING,), {
             "chunks": {**rec["chunks"], "dispatched_at": now()},
-            "progress": {"stage": "frequency-response chunks sent again (waited too long)",
+            "progress": {"stage": f"{chunk_kind(rec).value} chunks sent again (waited too long)",
                          "fraction": (rec.get("progress") or {}).get("fraction", 0.0)}},
             expect=(("chunks", rec["chunks"]),)), undo)
 

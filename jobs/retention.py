@@ -2,7 +2,7 @@
 old matrices nobody uses are deleted. Plain functions over a :class:`~jobs.store.Store`; the API's sweeper
 calls :func:`sweep`.
 
-A sweep takes three steps, each one set-based statement over at most ``batch`` rows on an index, so that a
+A sweep takes four steps, each one set-based statement over at most ``batch`` rows on an index, so that a
 sweep is bounded and costs nothing for a record that is not due (however many finished jobs there are):
 
 1. **results**: a job in a terminal status that finished more than R days ago is marked expired
@@ -13,12 +13,15 @@ sweep is bounded and costs nothing for a record that is not due (however many fi
    references of every job not expired yet) and that is not the output of a live job (``source_job``) is
    deleted, its record first, then its folder. The stored-bytes quota is the sum over the records, so it
    follows at once.
-3. **records**: a job expired more than R days ago (so about 2R after it finished) is deleted with its
+3. **reductions**: a kept reduction (:mod:`jobs.reductions`) last made or used more than R days ago that
+   no live job uses (``job_reductions``: the uses of every job not expired yet) is deleted, its record
+   first, then its file.
+4. **records**: a job expired more than R days ago (so about 2R after it finished) is deleted with its
    idempotency key (no foreign key: deleted here), attempts and chunk states (``ON DELETE CASCADE``); the
    (owner, status) counts of the listing change in the same transaction.
 
 Files go after the commit that removed or expired their records: a crash between the two leaves files
-that nobody reads (an expired job's result is never served), and step 3 deletes a job's result files again.
+that nobody reads (an expired job's result is never served), and step 4 deletes a job's result files again.
 Several API processes may sweep the same store: a row is changed by one of them.
 """
 from __future__ import annotations
@@ -30,6 +33,7 @@ from sqlalchemy import Delete, Select, Update, delete, exists, select, update
 
 from jobs import tables as t
 from jobs.clock import Clock, now, shift
+from jobs.reductions import Reductions, deleting_unused
 from jobs.status import TERMINAL
 from jobs.store import Store, _count
 
@@ -45,9 +49,10 @@ class Swept:
     expired: list[str] = field(default_factory=list)
     matrices: list[str] = field(default_factory=list)
     deleted: list[str] = field(default_factory=list)
+    reductions: list[str] = field(default_factory=list)      # the files of the kept reductions deleted
 
     def __bool__(self) -> bool:
-        return bool(self.expired or self.matrices or self.deleted)
+        return bool(self.expired or self.matrices or self.deleted or self.reductions)
 
 
 def _locked(q: Select) -> Select:
@@ -78,7 +83,7 @@ def due_matrices(cutoff: str, batch: int = BATCH) -> Select:
                    .order_by(m.c.created_at).limit(batch))
 
 
-# The statements of the three steps (the tests read their plans). The row a statement changes is found by
+# The statements of the steps (the tests read their plans). The row a statement changes is found by
 # its primary key from the ids its subquery selects on the step's index: no condition besides the ids, which
 # the planner could take for a way in (``expired_at IS NULL`` is every live job).
 def expiring(cutoff: str, at: str, batch: int = BATCH) -> Update:
@@ -98,11 +103,12 @@ def deleting_records(cutoff: str, batch: int = BATCH) -> Delete:
 
 def expire_results(store: Store, cutoff: str, *, at: str, batch: int = BATCH) -> list[str]:
     """Step 1: mark expired (at ``at``) the jobs that finished before ``cutoff``, drop their matrix
-    references, delete their result files; return their ids."""
+    references and their uses of kept reductions, delete their result files; return their ids."""
     with store.db.writing() as conn:
         rows = conn.execute(expiring(cutoff, at, batch)).all()
         if rows:
             conn.execute(delete(t.job_matrices).where(t.job_matrices.c.job_id.in_([r.id for r in rows])))
+            conn.execute(delete(t.job_reductions).where(t.job_reductions.c.job_id.in_([r.id for r in rows])))
     for r in rows:
         store.remove_result_files(r.id, r.chunks_of)
     return [r.id for r in rows]
@@ -117,8 +123,17 @@ def delete_matrices(store: Store, cutoff: str, *, batch: int = BATCH) -> list[st
     return ids
 
 
+def delete_reductions(store: Store, cutoff: str, *, batch: int = BATCH) -> list[str]:
+    """Step 3: delete the kept reductions last used before ``cutoff`` that no live job uses; their files."""
+    kept = Reductions(store)
+    with store.db.writing() as conn:
+        files = list(conn.execute(deleting_unused(cutoff, batch)).scalars())
+    kept.remove_files(files)
+    return files
+
+
 def delete_records(store: Store, cutoff: str, *, batch: int = BATCH) -> list[str]:
-    """Step 3: delete the jobs expired before ``cutoff`` with their idempotency keys (their attempts, chunk
+    """Step 4: delete the jobs expired before ``cutoff`` with their idempotency keys (their attempts, chunk
     states and references by cascade) and count them out of the listing; return their ids."""
     with store.db.writing() as conn:
         rows = conn.execute(deleting_records(cutoff, batch)).all()
@@ -143,8 +158,9 @@ def sweep(store: Store, days: float | None, *, clock: Clock = now, batch: int = 
     cutoff = shift(at, -days * DAY)
     done.expired = expire_results(store, cutoff, at=at, batch=batch)
     done.matrices = delete_matrices(store, cutoff, batch=batch)
+    done.reductions = delete_reductions(store, cutoff, batch=batch)
     done.deleted = delete_records(store, cutoff, batch=batch)
     if done:
-        log.info("retention (%g days): %d jobs expired, %d matrices deleted, %d job records deleted", days,
-                 len(done.expired), len(done.matrices), len(done.deleted))
+        log.info("retention (%g days): %d jobs expired, %d matrices, %d kept reductions and %d job records "
+                 "deleted", days, len(done.expired), len(done.matrices), len(done.reductions), len(done.deleted))
     return done

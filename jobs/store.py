@@ -68,7 +68,7 @@ def _record(row, chunk_rows: Iterable) -> dict:
             if c.state == "done":
                 done.append(c.chunk)
         rec["chunks"] = {"of": row.chunks_of, "done": sorted(done), "started": sorted(started),
-                         "dispatched_at": row.chunks_dispatched_at}
+                         "dispatched_at": row.chunks_dispatched_at, "kind": row.chunks_kind or "frf"}
     rec["joining"] = bool(row.joining)
     return rec
 
@@ -99,6 +99,7 @@ def _row(rec: dict) -> dict:
             "error_code": err.get("code"), "error_message": err.get("message"),
             "chunks_of": int(chunks["of"]) if chunks and "of" in chunks else None,
             "chunks_dispatched_at": chunks.get("dispatched_at") if chunks else None,
+            "chunks_kind": chunks.get("kind", "frf") if chunks else None,
             "joining": bool(rec.get("joining"))}
 
 
@@ -160,8 +161,12 @@ class ChunkDone:
     last: bool
 
 
-def chunk_progress(done: int, n: int) -> dict:
-    return {"stage": f"frequency response: {done} of {n} chunks", "fraction": done / n}
+CHUNK_STAGES = {"frf": "frequency response: {done} of {n} chunks", "reductions": "reductions: {done} of {n} parts"}
+
+
+def chunk_progress(done: int, n: int, kind: str = "frf") -> dict:
+    """The progress of a job split into ``n`` chunks of ``kind`` (:class:`jobs.chunks.ChunkKind`)."""
+    return {"stage": CHUNK_STAGES[kind].format(done=done, n=n), "fraction": done / n}
 
 
 @dataclass(frozen=True)
@@ -572,7 +577,7 @@ class Store(ResultFiles):
             if last:
                 new["joining"] = True
             if running:
-                new["progress"] = chunk_progress(len(done), n)
+                new["progress"] = chunk_progress(len(done), n, chunks.get("kind", "frf"))
             self._write(conn, old, new)
             return ChunkDone(new, last)
 

@@ -30,6 +30,7 @@ jobs = Table(
     Column("sent_at", TIME),
     Column("chunks_of", Integer),
     Column("chunks_dispatched_at", TIME),
+    Column("chunks_kind", String(16)),                    # jobs.chunks.ChunkKind (NULL: frf, before it existed)
     Column("joining", Boolean, nullable=False),
     Column("version", Integer, nullable=False),           # +1 at every write (long-poll change test)
     Column("expired_at", TIME),                           # retention: its result files deleted (jobs.retention)
@@ -115,4 +116,28 @@ job_counts = Table(
     Column("owner", String(200), primary_key=True),
     Column("status", String(16), primary_key=True),
     Column("n", BigInteger, nullable=False),
+)
+
+# the reduced parts (Craig-Bampton models) an owner's jobs made, by reduction key (jobs.reductions): a later
+# job of the same owner whose part has the same key uses the file instead of reducing again
+reductions = Table(
+    "reductions", metadata,
+    Column("owner", String(200), primary_key=True),
+    Column("key", String(64), primary_key=True),          # sha256 of the part's inputs and reduce settings
+    Column("file", String(200), nullable=False),          # under reduced/ of the data directory
+    Column("sha256", String(64), nullable=False),         # of the file, checked when it is read
+    Column("bytes", BigInteger, nullable=False),
+    Column("created_at", TIME, nullable=False),
+    Column("used_at", TIME, nullable=False),              # made or last used by a job (retention)
+    Column("source_job", String(40)),
+    Index("ix_reductions_used", "used_at"),
+)
+
+# the reductions each live job made or used (rows go when it expires): a reduction with none is unused
+job_reductions = Table(
+    "job_reductions", metadata,
+    Column("job_id", String(40), ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True),
+    Column("key", String(64), primary_key=True),
+    Column("owner", String(200), nullable=False),
+    Index("ix_job_reductions_owner_key", "owner", "key"),
 )

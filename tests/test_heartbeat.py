@@ -159,14 +159,17 @@ def test_a_heartbeat_process_that_cannot_start_falls_back_to_a_thread(tmp_path, 
 
 
 def test_a_redispatch_sends_only_chunks_never_started_and_a_failed_send_is_tried_again(tmp_path):
+    from jobs.chunks import ChunkKind, Split
     from jobs.execute import _dispatch_chunks
     st = Store(tmp_path)
     jid = _running_job(st, chunks={"of": 4, "done": [0], "started": [0, 1], "dispatched_at": now()})
     sent = []
-    assert _dispatch_chunks(st, jid, 4, lambda j, i, n: sent.append(i), resend_started=False) == "running"
+    assert _dispatch_chunks(st, st.get_job(jid), None, Split(ChunkKind.FRF, 4), lambda j, i, n: sent.append(i),
+                            resend_started=False) == "running"
     assert sent == [2, 3]                   # chunk 1 runs: not sent twice
     sent.clear()
-    assert _dispatch_chunks(st, jid, 4, lambda j, i, n: sent.append(i), resend_started=True) == "running"
+    assert _dispatch_chunks(st, st.get_job(jid), None, Split(ChunkKind.FRF, 4), lambda j, i, n: sent.append(i),
+                            resend_started=True) == "running"
     assert sent == [1, 2, 3]                # a requeued job: its started chunks' workers are gone
     # the broker is down at the sweep: the mark is undone, and the next sweep sends it
     old = (dt.datetime.now(dt.timezone.utc) - dt.timedelta(seconds=4000)).isoformat()

@@ -226,7 +226,8 @@ def test_each_step_reads_an_index_not_the_finished_jobs(store_factory):
     assert _indexes(_plan(st, retention.expiring(cutoff, cutoff))) == {"ix_jobs_expiry", pk("jobs")}
     assert _indexes(_plan(st, retention.deleting_matrices(cutoff))) == {
         "ix_matrices_created", "ix_job_matrices_matrix", pk("jobs"), pk("matrices")}
-    cascades = {pk("job_matrices"), pk("job_attempts"), pk("job_chunks"), pk("job_notifications")} \
+    cascades = {pk("job_matrices"), pk("job_attempts"), pk("job_chunks"), pk("job_notifications"),
+                pk("job_reductions")} \
         if st.db.sqlite else set()
     assert _indexes(_plan(st, retention.deleting_records(cutoff))) == {"ix_jobs_expiry", pk("jobs")} | cascades
 
@@ -249,7 +250,7 @@ def test_the_migration_records_the_references_of_the_jobs_it_finds(tmp_path, dat
         command.upgrade(cfg, "0002")
         for jid, spec in jobs.items():
             row = {k: v for k, v in _row(new_record("alice", spec, jid)).items()
-                   if k != "expired_at" and not k.startswith("notify_")}      # columns of later revisions
+                   if k not in ("expired_at", "chunks_kind") and not k.startswith("notify_")}  # later revisions
             conn.execute(t.jobs.insert().values(id=jid, version=1, **row))
         conn.commit()
     migrate(db)                                           # to the newest revision
@@ -258,6 +259,6 @@ def test_the_migration_records_the_references_of_the_jobs_it_finds(tmp_path, dat
         refs = sorted((r.job_id, r.matrix_id) for r in conn.execute(select(t.job_matrices)))
         version = conn.exec_driver_sql("SELECT version_num FROM alembic_version").scalar()
     first, second, third = jobs
-    assert refs == sorted([(first, a), (first, b), (second, b)]) and version == "0004"
+    assert refs == sorted([(first, a), (first, b), (second, b)]) and version == "0005"
     assert [st.get_job(j)["expired_at"] for j in jobs] == [None, None, None]
     assert st.get_job(first)["spec"] == jobs[first]
