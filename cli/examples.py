@@ -9,7 +9,8 @@ assembles them, controls the pendulum modes and recovers the payload interface l
 (1 % modal damping on every system mode) for K and K + K^g_dead, each with and without control. ``launcher_prestress.json`` compares
 the paper's four prestress cases, controlled: K, K + K^g_dead, K + K^g_follower + K^cor (the tanks' ullage
 pressure) and all together (nonsymmetric: modal superposition on the right and left modes). ``payload_reduce.json`` is the
-reduce-and-check job of the payload alone.
+reduce-and-check job of the payload alone. ``launcher_reduced.json`` reduces the vehicle in the job as well (two
+parts to reduce: the service runs the reductions side by side and keeps them for later jobs).
 
 The box tank (``write_box_tank_job``) as an analysis job: the paper's tank with water, its flexible 1 mm walls
 as shell quads (their drawing beside the matrices), free (the two pendulum modes unstable) and controlled, with
@@ -64,7 +65,8 @@ def _substructure_files(folder: Path, sub, drawing: Drawing | None = None) -> di
 
 def write_launcher_job(folder: Path, fluid_mesh: int = 3) -> dict[str, Path]:
     """Write the launcher's substructure inputs and its three job specs into ``folder``; return the spec paths
-    ({"analysis": launcher.json, "prestress": launcher_prestress.json, "reduce": payload_reduce.json})."""
+    ({"analysis": launcher.json, "prestress": launcher_prestress.json, "reduce": payload_reduce.json,
+    "reduced": launcher_reduced.json, :func:`both_reduced`})."""
     folder.mkdir(parents=True, exist_ok=True)
     L = generic_launcher(fluid_mesh=fluid_mesh)
     vehicle, payload = L.substructure_inputs()
@@ -95,11 +97,28 @@ def write_launcher_job(folder: Path, fluid_mesh: int = 3) -> dict[str, Path]:
                     cases=[{"name": n, "prestress": p, "control": c} for n, p, c in FOLLOWER_CASES])
     reduce = {"type": "reduce", "name": "payload", "substructures": [subs[1]]}
     paths = {"analysis": folder / "launcher.json", "prestress": folder / "launcher_prestress.json",
-             "reduce": folder / "payload_reduce.json"}
+             "reduce": folder / "payload_reduce.json", "reduced": folder / "launcher_reduced.json"}
     paths["analysis"].write_text(json.dumps(analysis, indent=1) + "\n")
     paths["prestress"].write_text(json.dumps(follower, indent=1) + "\n")
     paths["reduce"].write_text(json.dumps(reduce, indent=1) + "\n")
+    paths["reduced"].write_text(json.dumps(both_reduced(analysis), indent=1) + "\n")
     return paths
+
+
+def both_reduced(analysis: dict, vehicle_cutoff_hz: float = 150.0) -> dict:
+    """The launcher analysis with the vehicle reduced in the job too (``launcher_reduced.json``): its boundary
+    is the payload interface ring, the ERD c-set and the excitation DOF, its liquids' free surfaces inside
+    (typed through the reduction by their mass blocks). Two parts to reduce: the service reduces them side
+    by side, one worker task each, and a later job with the same parts reuses both."""
+    vehicle, payload = analysis["substructures"]
+    ring = sorted({g for g, _ in payload["reduce"]["boundary"]})
+    boundary = [[g, c] for g in ring for c in range(1, 7)]
+    for dof in analysis["erd"]["cset"] + [e["dof"] for e in analysis["frf"]["excitation"]]:
+        if list(dof) not in boundary:
+            boundary.append(list(dof))
+    vehicle = dict(vehicle, reduce={"boundary": boundary, "cutoff_hz": vehicle_cutoff_hz})
+    return dict(analysis, name=analysis["name"] + ", both parts reduced in the job",
+                substructures=[vehicle, payload], eigen=dict(analysis["eigen"], n_modes=120))
 
 
 BOX_TANK_CASES = [("free", False), ("controlled", True)]
@@ -138,4 +157,4 @@ def write_box_tank_job(folder: Path, n: int = 6, walls: str = "flexible", shape_
     return path
 
 
-__all__ = ["write_launcher_job", "write_box_tank_job", "LAUNCHER_CASES", "BOX_TANK_CASES"]
+__all__ = ["write_launcher_job", "both_reduced", "write_box_tank_job", "LAUNCHER_CASES", "BOX_TANK_CASES"]
