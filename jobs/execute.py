@@ -309,6 +309,7 @@ def _chunk_result(store: Store, rec: dict, spec: JobSpec, chunk: int, n: int, ma
     got = KeptReductions(Reductions(store), rec["owner"], job_id).take_or_reduce(
         key, lambda: reduce_job_part(spec, resolve, name))
     if got.made:
+        log.info("job %s: part %s reduced and kept (key %s)", job_id, name, key[:12])
         hold("reduction-kept")
     return {"partial": {"chunk": chunk, "of": n}, "part": name, "key": key, "reused": got.reused,
             "seconds": time.perf_counter() - t0}
