@@ -1,5 +1,5 @@
-"""The two Celery tasks: one job id (or one chunk of a job's frequency response) in, the record and the
-result in the store out. All of the work is :mod:`jobs.execute`'s; a task only reads its settings, maps
+"""The two Celery tasks: one job id (or one chunk of a chunked job: a share of its frequency response, or
+one of its parts' reductions) in, the record and the result in the store out. All of the work is :mod:`jobs.execute`'s; a task only reads its settings, maps
 Celery's soft time limit and sends the chunk messages of a chunked job. The numerics are imported when a
 task first runs, not with this module: the API imports it (through :mod:`worker.celery_app`) only to send
 messages, and stays small."""
@@ -15,7 +15,7 @@ from jobs.status import TERMINAL
 
 log = logging.getLogger("freefree.worker")
 TASK_NAME = "freefree.run_job"
-CHUNK_TASK_NAME = "freefree.run_frf_chunk"
+CHUNK_TASK_NAME = "freefree.run_frf_chunk"     # both kinds of chunk (the name is older than the second kind)
 
 
 def register(app: Celery):

@@ -1,0 +1,153 @@
+"""Benchmark: the launcher's substructures job on real workers: parts reduced side by side on 1 and 2
+workers, and a second job that reuses every reduction. Prints a markdown table.
+
+    python -m benchmarks.substructure_jobs [--redis redis://127.0.0.1:6379/7] [--mesh 3] [--repeat 3]
+
+The job is ``launcher_reduced.json`` of ``freefree example launcher`` (both parts, the vehicle and the payload,
+reduced in the job: two chunk tasks, then the assembling task runs the analysis: 4 cases, 120 modes, a 400-point
+modal FRF). Starts its own ``freefree serve`` (a Redis broker, a fresh queue and data directory) and
+``freefree worker`` (``--concurrency`` 1, then 2); every measured job runs under a principal of its own, so
+nothing is kept for it (the first job) except what the same principal's first job kept (the second job). A
+job's time is its record's created_at to finished_at (queueing, the chunk messages, the join; the result
+written). Baseline: 1 worker, measured in the same run. Also measured in this process: each part's reduction
+and the analysis alone, where the time goes.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from benchmarks.service_latency import Procs, free_port  # noqa: E402
+from cli.examples import write_launcher_job  # noqa: E402
+from freefree_client import Client  # noqa: E402
+from schemas.spec import parse_spec  # noqa: E402
+
+
+def _seconds(rec: dict) -> float:
+    t = [dt.datetime.fromisoformat(rec[k]) for k in ("created_at", "finished_at")]
+    return (t[1] - t[0]).total_seconds()
+
+
+def submit_and_wait(url: str, spec_path: Path, key: str, limit: float = 600) -> tuple[dict, dict]:
+    """Upload the spec's files as the principal of ``key`` (freefree_client), submit, wait: (record, result)."""
+    with Client(url, key) as client:
+        job = client.submit(client.upload_spec(spec_path))
+        rec = client.wait(job["id"], timeout=limit)
+        if rec["status"] != "succeeded":
+            raise RuntimeError(f"job {job['id']} {rec['status']}: {rec.get('error')}")
+        return rec, client.result(job["id"])
+
+
+def curves(result: dict) -> np.ndarray:
+    """Every case's mode frequencies and FRF magnitudes, one vector (for the equality check)."""
+    out = []
+    for c in result["cases"]:
+        out.append([m["frequency_hz"] for m in c["modes"]])
+        out += [o["magnitude"] for o in c["frf"]["outputs"]]
+    return np.concatenate([np.asarray(v, dtype=float) for v in out])
+
+
+def in_process(spec_path: Path) -> dict[str, float]:
+    """Seconds of each part's reduction and of the analysis with both reductions given (this process)."""
+    from jobs.inputs import local_resolver
+    from jobs.runners import reduce_job_part, run_job
+    spec, resolve = parse_spec(json.loads(spec_path.read_text())), local_resolver(spec_path.parent)
+    out, parts = {}, {}
+    for name in ("vehicle", "payload"):
+        t0 = time.perf_counter()
+        parts[name] = reduce_job_part(spec, resolve, name)
+        out[f"reduce {name}"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    run_job(spec, resolve, reduce=lambda sub, key, fresh: (parts[sub.name], True))
+    out["analysis (reductions given)"] = time.perf_counter() - t0
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--redis", default="redis://127.0.0.1:6379/7")
+    ap.add_argument("--mesh", type=int, default=3, help="the launcher's fluid mesh (freefree example --mesh)")
+    ap.add_argument("--repeat", type=int, default=3, help="jobs per row (the median is printed)")
+    args = ap.parse_args()
+    root = Path(tempfile.mkdtemp(prefix="freefree-subjobs-"))
+    spec_path = write_launcher_job(root / "launcher", fluid_mesh=args.mesh)["reduced"]
+    principals = [f"p{i}" for i in range(4 * args.repeat + 1)]
+    env = {**{k: v for k, v in os.environ.items() if not k.startswith("FREEFREE_")},
+           "PYTHONPATH": str(REPO), "FREEFREE_BROKER_URL": args.redis,
+           "FREEFREE_QUEUE": f"freefree-bench-{uuid.uuid4().hex[:8]}",
+           "FREEFREE_API_KEYS": ",".join(f"{p}:key-{p}" for p in principals)}
+    procs = Procs(root, env)
+    rows: dict[tuple[int, str], list[float]] = {}
+    results: dict[int, dict] = {}
+    try:
+        port = free_port()
+        procs.start("serve", "serve", "--port", str(port), "--data-dir", str(root / "data"))
+        url, t0 = f"http://127.0.0.1:{port}", time.monotonic()
+        while True:
+            try:
+                if httpx.get(url + "/readyz", timeout=5).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() - t0 > 60:
+                raise TimeoutError("freefree serve not ready in 60 s")
+            time.sleep(0.2)
+        keys = iter(f"key-{p}" for p in principals)
+        for workers in (1, 2):
+            worker = procs.start(f"worker{workers}", "worker", "--data-dir", str(root / "data"), "--concurrency",
+                                 str(workers))
+            submit_and_wait(url, spec_path, next(keys))           # warm-up: imports, first factorizations
+            for _ in range(args.repeat):
+                key = next(keys)
+                rec, first = submit_and_wait(url, spec_path, key)
+                assert not any(first["substructures"][p]["reused"] for p in ("vehicle", "payload"))
+                rows.setdefault((workers, "first job"), []).append(_seconds(rec))
+                rec, again = submit_and_wait(url, spec_path, key)
+                assert all(again["substructures"][p]["reused"] for p in ("vehicle", "payload"))
+                rows.setdefault((workers, "second job (reuses both)"), []).append(_seconds(rec))
+                results.setdefault(workers, first)
+                results.setdefault(-workers, again)
+            procs.procs.remove(worker)                              # stopped before the next row starts
+            one = Procs(root, env)
+            one.procs.append(worker)
+            one.stop_all()
+    finally:
+        procs.stop_all()
+    local = in_process(spec_path)
+    base = statistics.median(rows[(1, "first job")])
+    print(f"launcher_reduced.json (fluid mesh {args.mesh}), median of {args.repeat} jobs per row\n")
+    print("| workers | job | seconds | vs 1 worker, first job |")
+    print("|---|---|---|---|")
+    for (workers, what), secs in rows.items():
+        med = statistics.median(secs)
+        print(f"| {workers} | {what} | {med:.2f} | {med / base:.2f}x |")
+    first2 = statistics.median(rows[(2, "first job")])
+    again2 = statistics.median(rows[(2, "second job (reuses both)")])
+    print(f"\nsecond job / first job on 2 workers: {again2 / first2:.2f}x")
+    ref = curves(results[1])
+    for k, res in results.items():
+        d = np.abs(curves(res) - ref).max() / np.abs(ref).max()
+        print(f"result ({abs(k)} worker{'s' if abs(k) > 1 else ''}, {'second' if k < 0 else 'first'} job) vs 1 "
+              f"worker first job: largest relative difference {d:.1e}")
+    print("\nin this process: " + ", ".join(f"{k} {v:.2f} s" for k, v in local.items()))
+    shutil.rmtree(root, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
