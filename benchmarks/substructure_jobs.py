@@ -5,12 +5,14 @@ workers, and a second job that reuses every reduction. Prints a markdown table.
 
 The job is ``launcher_reduced.json`` of ``freefree example launcher`` (both parts, the vehicle and the payload,
 reduced in the job: two chunk tasks, then the assembling task runs the analysis: 4 cases, 120 modes, a 400-point
-modal FRF). Starts its own ``freefree serve`` (a Redis broker, a fresh queue and data directory) and
-``freefree worker`` (``--concurrency`` 1, then 2); every measured job runs under a principal of its own, so
-nothing is kept for it (the first job) except what the same principal's first job kept (the second job). A
-job's time is its record's created_at to finished_at (queueing, the chunk messages, the join; the result
-written). Baseline: 1 worker, measured in the same run. Also measured in this process: each part's reduction
-and the analysis alone, where the time goes.
+modal FRF). Starts its own processes on one fresh data directory and a Redis broker: for each row a queue with
+its ``freefree serve`` and its workers (one, then two ``freefree worker --concurrency 1``), all warmed up and
+kept running, the rows' jobs alternating so that both see the same machine. Every measured pair of jobs runs
+under a principal of its own, so nothing is kept for its first job, and its second job finds what the first
+kept. A job's time is its record's created_at to finished_at (queueing, the chunk messages, the join, the
+result written). Baseline: 1 worker, measured in the same run. Also measured in this process: each part's
+reduction and the analysis alone, where the time goes; and the load average when the jobs started (another
+process's load slows every row).
 """
 from __future__ import annotations
 
@@ -78,6 +80,19 @@ def in_process(spec_path: Path) -> dict[str, float]:
     return out
 
 
+def _ready(url: str, limit: float = 60) -> None:
+    t0 = time.monotonic()
+    while True:
+        try:
+            if httpx.get(url + "/readyz", timeout=5).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        if time.monotonic() - t0 > limit:
+            raise TimeoutError(f"freefree serve at {url} not ready in {limit} s")
+        time.sleep(0.2)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--redis", default="redis://127.0.0.1:6379/7")
@@ -86,34 +101,37 @@ def main() -> int:
     args = ap.parse_args()
     root = Path(tempfile.mkdtemp(prefix="freefree-subjobs-"))
     spec_path = write_launcher_job(root / "launcher", fluid_mesh=args.mesh)["reduced"]
-    principals = [f"p{i}" for i in range(4 * args.repeat + 1)]
-    env = {**{k: v for k, v in os.environ.items() if not k.startswith("FREEFREE_")},
-           "PYTHONPATH": str(REPO), "FREEFREE_BROKER_URL": args.redis,
-           "FREEFREE_QUEUE": f"freefree-bench-{uuid.uuid4().hex[:8]}",
-           "FREEFREE_API_KEYS": ",".join(f"{p}:key-{p}" for p in principals)}
-    procs = Procs(root, env)
+    principals = [f"p{i}" for i in range(2 * args.repeat + 4)]
+    base_env = {**{k: v for k, v in os.environ.items() if not k.startswith("FREEFREE_")},
+                "PYTHONPATH": str(REPO), "FREEFREE_BROKER_URL": args.redis,
+                "FREEFREE_API_KEYS": ",".join(f"{p}:key-{p}" for p in principals)}
     rows: dict[tuple[int, str], list[float]] = {}
     results: dict[int, dict] = {}
+    groups: list[tuple[int, str]] = []              # (workers, the API that feeds them)
+    started: list[Procs] = []
+    load: list[float] = []
     try:
-        port = free_port()
-        procs.start("serve", "serve", "--port", str(port), "--data-dir", str(root / "data"))
-        url, t0 = f"http://127.0.0.1:{port}", time.monotonic()
-        while True:
-            try:
-                if httpx.get(url + "/readyz", timeout=5).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.monotonic() - t0 > 60:
-                raise TimeoutError("freefree serve not ready in 60 s")
-            time.sleep(0.2)
-        keys = iter(f"key-{p}" for p in principals)
+        # one queue per row, each with its own API process and its workers (freefree worker --concurrency 1,
+        # as the README advises), all warm and all on one data directory; the rows' jobs alternate, so both
+        # see the same machine
         for workers in (1, 2):
-            worker = procs.start(f"worker{workers}", "worker", "--data-dir", str(root / "data"), "--concurrency",
-                                 str(workers))
-            submit_and_wait(url, spec_path, next(keys))           # warm-up: imports, first factorizations
-            for _ in range(args.repeat):
+            env = {**base_env, "FREEFREE_QUEUE": f"freefree-bench-{workers}-{uuid.uuid4().hex[:8]}"}
+            procs, port = Procs(root, env), free_port()
+            started.append(procs)
+            procs.start(f"serve{workers}", "serve", "--port", str(port), "--data-dir", str(root / "data"))
+            for w in range(workers):
+                procs.start(f"worker{workers}{'ab'[w]}", "worker", "--data-dir", str(root / "data"), "--concurrency",
+                            "1")
+            _ready(f"http://127.0.0.1:{port}")
+            url = f"http://127.0.0.1:{port}"
+            for _ in range(2):                                     # warm-up: imports in every pool process
+                submit_and_wait(url, spec_path, f"key-{principals.pop()}")
+            groups.append((workers, url))
+        keys = iter(f"key-{p}" for p in principals)
+        for _ in range(args.repeat):
+            for workers, url in groups:
                 key = next(keys)
+                load.append(os.getloadavg()[0])
                 rec, first = submit_and_wait(url, spec_path, key)
                 assert not any(first["substructures"][p]["reused"] for p in ("vehicle", "payload"))
                 rows.setdefault((workers, "first job"), []).append(_seconds(rec))
@@ -122,23 +140,23 @@ def main() -> int:
                 rows.setdefault((workers, "second job (reuses both)"), []).append(_seconds(rec))
                 results.setdefault(workers, first)
                 results.setdefault(-workers, again)
-            procs.procs.remove(worker)                              # stopped before the next row starts
-            one = Procs(root, env)
-            one.procs.append(worker)
-            one.stop_all()
     finally:
-        procs.stop_all()
+        for procs in started:
+            procs.stop_all()
     local = in_process(spec_path)
     base = statistics.median(rows[(1, "first job")])
-    print(f"launcher_reduced.json (fluid mesh {args.mesh}), median of {args.repeat} jobs per row\n")
+    print(f"launcher_reduced.json (fluid mesh {args.mesh}), median of {args.repeat} jobs per row, the rows' jobs "
+          f"alternating; load average at the jobs' start {min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores\n")
     print("| workers | job | seconds | vs 1 worker, first job |")
     print("|---|---|---|---|")
-    for (workers, what), secs in rows.items():
+    for (workers, what), secs in sorted(rows.items()):
         med = statistics.median(secs)
         print(f"| {workers} | {what} | {med:.2f} | {med / base:.2f}x |")
-    first2 = statistics.median(rows[(2, "first job")])
-    again2 = statistics.median(rows[(2, "second job (reuses both)")])
-    print(f"\nsecond job / first job on 2 workers: {again2 / first2:.2f}x")
+    for workers in (1, 2):
+        ratio = statistics.median(rows[(workers, "second job (reuses both)")]) / statistics.median(
+            rows[(workers, "first job")])
+        print(f"\nsecond job / first job, {workers} worker{'s' if workers > 1 else ''}: {ratio:.2f}x", end="")
+    print()
     ref = curves(results[1])
     for k, res in results.items():
         d = np.abs(curves(res) - ref).max() / np.abs(ref).max()

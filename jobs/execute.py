@@ -16,8 +16,8 @@ import socket
 import subprocess
 import sys
 import threading
-from dataclasses import dataclass
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 from urllib.parse import quote

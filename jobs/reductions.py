@@ -82,12 +82,6 @@ class Reductions:
             row = conn.execute(select(c.file, c.sha256).where(c.owner == owner, c.key == key)).first()
         return Kept(row.file, row.sha256) if row else None
 
-    def has_all(self, owner: str, keys: list[str]) -> bool:
-        c = t.reductions.c
-        with self.store.db.reading() as conn:
-            found = set(conn.execute(select(c.key).where(c.owner == owner, c.key.in_(keys))).scalars())
-        return found >= set(keys)
-
     def take(self, owner: str, key: str, job_id: str) -> Optional[Taken]:
         """The owner's reduction ``key`` for job ``job_id`` (recorded as a use in the same transaction that
         finds it, so retention keeps it from then on), or None when none is kept, its file is gone or its
