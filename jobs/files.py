@@ -8,10 +8,16 @@ import os
 import re
 import shutil
 import tempfile
+import uuid
 from pathlib import Path
 from typing import Any, Optional
 
 ID_RE = re.compile(r"^(mat|job)_[0-9a-f]{32}$")
+
+
+def new_id(kind: str) -> str:
+    """A new record id of ``kind`` ("mat" or "job")."""
+    return f"{kind}_{uuid.uuid4().hex}"
 
 
 def valid_id(id_: str, kind: str) -> bool:

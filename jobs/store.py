@@ -16,12 +16,9 @@ one consistent record. Unknown or malformed ids read as None. The result files: 
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
-import shutil
-import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,17 +32,14 @@ from jobs import tables as t
 from jobs.beat import BEAT_SQL
 from jobs.clock import ago, now, parse_time, shift
 from jobs.db import Database, database, default_url
-from jobs.files import ID_RE, ResultFiles, atomic_write_bytes, atomic_write_json, valid_id
+from jobs.files import ID_RE, ResultFiles, atomic_write_bytes, atomic_write_json, new_id, valid_id
+from jobs.matrix_records import MatrixRecords
 from jobs.paging import Cursor
 from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
 
 __all__ = ["ACTIVE", "TERMINAL", "ID_RE", "Store", "now", "ago", "parse_time", "new_id", "valid_id",
            "atomic_write_bytes", "atomic_write_json", "Change", "Changed", "ChunkDone", "Claim", "chunk_progress"]
 
-
-
-def new_id(kind: str) -> str:
-    return f"{kind}_{uuid.uuid4().hex}"
 
 
 # -- record <-> row ---------------------------------------------------------------------------------
@@ -193,9 +187,10 @@ def runner_dead(runner: Optional[str], host: str) -> bool:
     return state in ("Z", "X")
 
 
-class Store(ResultFiles):
+class Store(MatrixRecords, ResultFiles):
     """Records in the database at ``database_url`` (default: SQLite file in ``data_dir``), bytes in files
-    under ``data_dir``."""
+    under ``data_dir``: the job records here, the matrices' (:class:`jobs.matrix_records.MatrixRecords`)
+    and the result files (:class:`jobs.files.ResultFiles`) in their mixins."""
 
     def __init__(self, data_dir: str | os.PathLike, database_url: Optional[str] = None, *, migrate: bool = True):
         self.root = Path(data_dir).resolve()
@@ -213,112 +208,6 @@ class Store(ResultFiles):
         atomic_write_bytes(self.root / ".readyz", now().encode())
         with self.db.reading() as conn:
             conn.execute(select(func.count()).select_from(t.jobs).where(t.jobs.c.id == "")).scalar()
-
-    # -- matrices --------------------------------------------------------------------------------
-    def new_upload_path(self) -> Path:
-        return self.uploads / f"{uuid.uuid4().hex}.part"
-
-    def remove_partial_uploads(self, older_than: float) -> int:
-        """Delete the partial uploads (``*.part`` and what the inspector wrote beside them) untouched for
-        ``older_than`` seconds: left by an API process that died mid-upload. Return how many."""
-        cutoff, n = time.time() - older_than, 0
-        for p in self.uploads.glob("*.part*"):
-            with contextlib.suppress(FileNotFoundError):
-                if p.is_file() and p.stat().st_mtime < cutoff:
-                    p.unlink()
-                    n += 1
-        return n
-
-    def add_matrix(self, owner: str, meta: dict, source: Path, *, move: bool) -> dict:
-        """Store ``source`` (moved or copied) as a new matrix; return its metadata (with ``id``)."""
-        mid = new_id("mat")
-        folder = self.matrices / mid
-        tmp_folder = self.matrices / f".{mid}.tmp"
-        tmp_folder.mkdir(parents=True)
-        fname = f"{meta['name']}.{meta['stored_format']}"
-        target = tmp_folder / fname
-        if move:
-            os.replace(source, target)
-        else:
-            shutil.copyfile(source, target)
-        meta = {**meta, "id": mid, "owner": owner, "file": fname, "bytes": target.stat().st_size,
-                "created_at": now()}
-        os.replace(tmp_folder, folder)
-        self.insert_matrix(meta)
-        return meta
-
-    def insert_matrix(self, meta: dict) -> bool:
-        """Record a matrix whose file is in place; False if its id is recorded already."""
-        try:
-            with self.db.writing() as conn:
-                conn.execute(insert(t.matrices).values(
-                    id=meta["id"], owner=meta["owner"], created_at=meta["created_at"], bytes=int(meta["bytes"]),
-                    source_job=meta.get("source_job"), meta=json.dumps(meta, allow_nan=False)))
-        except IntegrityError:
-            return False
-        return True
-
-    def get_matrix(self, mid: str) -> Optional[dict]:
-        if not valid_id(mid, "mat"):
-            return None
-        with self.db.reading() as conn:
-            text = conn.execute(select(t.matrices.c.meta).where(t.matrices.c.id == mid)).scalar()
-        return json.loads(text) if text is not None else None
-
-    def matrix_path(self, meta: dict) -> Path:
-        return self.matrices / meta["id"] / meta["file"]
-
-    def delete_matrix(self, mid: str) -> bool:
-        if not valid_id(mid, "mat"):
-            return False
-        with self.db.writing() as conn:
-            gone = conn.execute(delete(t.matrices).where(t.matrices.c.id == mid)).rowcount
-        self.remove_matrix_files(mid)
-        return bool(gone)
-
-    def remove_matrix_files(self, mid: str) -> None:
-        """Delete a matrix's folder (its record deleted already): renamed first, so that a reader never sees
-        it half gone."""
-        folder = self.matrices / mid
-        if folder.is_dir():
-            trash = self.matrices / f".{mid}.{uuid.uuid4().hex[:8]}.deleted"
-            with contextlib.suppress(FileNotFoundError):      # another process removed it first
-                os.replace(folder, trash)
-                shutil.rmtree(trash, ignore_errors=True)
-
-    def iter_matrices(self, owner: Optional[str] = None) -> Iterator[dict]:
-        q = select(t.matrices.c.meta).order_by(t.matrices.c.created_at.desc(), t.matrices.c.id.desc())
-        if owner is not None:
-            q = q.where(t.matrices.c.owner == owner)
-        with self.db.reading() as conn:
-            rows = conn.execute(q).scalars().all()
-        for text in rows:
-            yield json.loads(text)
-
-    def list_matrices(self, owner: str, limit: int = 50,
-                      after: Optional[Cursor] = None) -> tuple[list[dict], int]:
-        """The owner's matrices newest first, after the cursor ``after`` if given, and their total."""
-        c = t.matrices.c
-        where = [c.owner == owner] + ([after.before(c.created_at, c.id)] if after is not None else [])
-        with self.db.reading() as conn:
-            total = int(conn.execute(select(func.count()).select_from(t.matrices).where(c.owner == owner)).scalar())
-            rows = conn.execute(select(c.meta).where(*where).order_by(c.created_at.desc(), c.id.desc())
-                                .limit(limit)).scalars().all()
-        return [json.loads(m) for m in rows], total
-
-    def drop_job_matrices(self, owner: str, job_id: str) -> int:
-        """Delete the matrices a job stored (``source_job``); return how many."""
-        with self.db.reading() as conn:
-            mine = conn.execute(select(t.matrices.c.id).where(t.matrices.c.owner == owner,
-                                                              t.matrices.c.source_job == job_id)).scalars().all()
-        for mid in mine:
-            self.delete_matrix(mid)
-        return len(mine)
-
-    def stored_bytes(self, owner: str) -> int:
-        with self.db.reading() as conn:
-            return int(conn.execute(select(func.coalesce(func.sum(t.matrices.c.bytes), 0))
-                                    .where(t.matrices.c.owner == owner)).scalar())
 
     # -- jobs ------------------------------------------------------------------------------------
     def _read(self, conn: Connection, jid: str, *, lock: bool = False) -> Optional[dict]:
