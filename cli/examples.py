@@ -59,6 +59,8 @@ def _substructure_files(folder: Path, sub, drawing: Drawing | None = None) -> di
         r = sub.reduce
         template["reduce"] = {"boundary": [list(map(int, d)) for d in r.boundary], "cutoff_hz": r.cutoff_hz,
                               "damping": r.damping, "reference_point": [float(v) for v in r.reference_point]}
+        if r.n_modes is not None:
+            template["reduce"]["n_modes"] = int(r.n_modes)
     return substructure_entry(template, refs)
 
 
@@ -102,6 +104,56 @@ def write_launcher_job(folder: Path, fluid_mesh: int = 3) -> dict[str, Path]:
     return paths
 
 
+SHELL_PRESTRESS_CASES = FOLLOWER_CASES
+SHELL_CONTROL_CASES = [("all, no control", ["dead"] + FOLLOWER, False), ("all, control", ["dead"] + FOLLOWER, True)]
+
+
+def booster_oscillation(tops) -> list[dict]:
+    """The booster-oscillation excitation: a unit lateral force at each booster top, out of phase in the
+    boosters' own radial frames (one pushed away from the core while the other is pulled towards it), i.e.
+    the same +x force in the basic frame on both: antisymmetric about the y-z plane, so it drives the lateral
+    (x-z) modes and the payload's Fx. (In phase, both outward, the pair is symmetric and Fx vanishes.)"""
+    return [{"dof": [int(g), 1], "amplitude": 1.0} for g in tops]
+
+
+def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float = 100.0,
+                             n_modes: int = 240) -> dict[str, Path]:
+    """Write the shell-tank launcher (:func:`freefree.builders.shell_launcher.shell_launcher`) as two
+    substructures, both reduced in the job by Craig-Bampton with 1 % viscous modal damping on their kept
+    modes ("vehicle": the wet launcher without the payload, boundary at the payload ring, the c-set grids and
+    the booster tops; "payload" on its ring), and two analysis specs: ``shell_launcher_prestress.json``, the
+    paper's four prestress cases (controlled) under the booster-oscillation load over 30-54 Hz, and
+    ``shell_launcher_control.json``, all prestress together without and with control over 1-54 Hz; both
+    recover the payload's interface force Fx. The vehicle keeps its fixed-interface modes below ``cutoff_hz``, at
+    most ``n_modes`` (one Lanczos run of that many). Returns the spec paths."""
+    from freefree.builders.shell_launcher import shell_launcher
+    folder.mkdir(parents=True, exist_ok=True)
+    L = shell_launcher(fluid_mesh=fluid_mesh)
+    vehicle, payload = L.substructure_inputs(L.vehicle_reduce(cutoff_hz=cutoff_hz, n_modes=n_modes, damping=0.01),
+                                             payload_damping=0.01)
+    drawings = L.drawings()
+    subs = [_substructure_files(folder / "shell_vehicle", vehicle, drawings["vehicle"]),
+            _substructure_files(folder / "shell_payload", payload, drawings["payload"])]
+    erd = {"point": [float(v) for v in L.erd.point], "components": list(L.erd.components),
+           "cset": [list(map(int, d)) for d in L.erd.cset]}
+    frf_block = {"damping": {"viscous": True}, "method": "modal", "residual_vectors": True,
+                 "excitation": booster_oscillation(L.booster_tops),
+                 "outputs": [{"name": "payload_iface_Fx", "unit": "N/N",
+                              "interface_force": {"substructure": "payload", "component": 1}}]}
+    base = {"substructures": subs, "erd": erd, "control": {"enabled": True, "method": "force"},
+            "eigen": {"n_modes": 200, "method": "dense"}}
+    prestress = dict(base, name="shell launcher, 4.5 g, booster oscillation, prestress cases",
+                     cases=[{"name": n, "prestress": p, "control": c} for n, p, c in SHELL_PRESTRESS_CASES],
+                     frf=dict(frf_block, frequencies={"start": 30.0, "stop": 54.0, "count": 121, "clustered": True}))
+    control = dict(base, name="shell launcher, 4.5 g, booster oscillation, control vs no control",
+                   cases=[{"name": n, "prestress": p, "control": c} for n, p, c in SHELL_CONTROL_CASES],
+                   frf=dict(frf_block, frequencies={"start": 1.0, "stop": 54.0, "count": 266, "clustered": True}))
+    paths = {"prestress": folder / "shell_launcher_prestress.json", "control": folder / "shell_launcher_control.json"}
+    for key, spec in (("prestress", prestress), ("control", control)):
+        paths[key].write_text(json.dumps(spec, indent=1) + "\n")
+    return paths
+
+
 BOX_TANK_CASES = [("free", False), ("controlled", True)]
 
 
@@ -138,4 +190,5 @@ def write_box_tank_job(folder: Path, n: int = 6, walls: str = "flexible", shape_
     return path
 
 
-__all__ = ["write_launcher_job", "write_box_tank_job", "LAUNCHER_CASES", "BOX_TANK_CASES"]
+__all__ = ["write_launcher_job", "write_shell_launcher_job", "write_box_tank_job", "booster_oscillation",
+           "LAUNCHER_CASES", "BOX_TANK_CASES"]

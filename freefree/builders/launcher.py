@@ -381,6 +381,63 @@ def _lumped_grids(z: np.ndarray, first: int, lumped: Mapping[float, tuple]) -> d
     return {first + _node_at(z, zk, "lumped mass"): vals for zk, vals in lumped.items()}
 
 
+# ---- boosters ----------------------------------------------------------------------------------------
+@dataclass
+class BoosterLoadPath:
+    """The boosters' stick (``z``, node ``masses``), their thrust T_b = (m_total a - T_c) / n_b, their axial
+    forces, the forces ``on_core`` (z -> upward force per booster) and the core's axial forces ``core``."""
+
+    z: np.ndarray
+    masses: np.ndarray
+    lumped: dict
+    thrust: float
+    forces: AxialForces
+    on_core: dict
+    core: AxialForces
+    attach: tuple
+
+
+def booster_load_path(z_core: np.ndarray, load_core: np.ndarray, acceleration: float, *,
+                      elements: int = BOOSTER_ELEMENTS, attach: tuple[float, float] = (ATTACH_AFT, ATTACH_FWD)
+                      ) -> BoosterLoadPath:
+    """The boosters' thrust from the g-load condition, a (sum m_core + n_b m_b) = T_c + n_b T_b, and the
+    equilibrated axial forces of the boosters and of the core stick (node masses ``load_core`` at
+    ``z_core``, load-only masses included), the boosters' net force entering the core at ``attach``
+    (module docstring, load path)."""
+    z_b = np.linspace(0.0, BOOSTER_LENGTH, elements + 1)
+    lumped = {0.0: BOOSTER_NOZZLE, BOOSTER_LENGTH: BOOSTER_NOSE}
+    m_b = _lumped_node_masses(z_b, np.full(elements, MU_BOOSTER), lumped)
+    m_total = float(np.sum(load_core) + N_BOOSTERS * m_b.sum())
+    T_b = (m_total * acceleration - CORE_THRUST) / N_BOOSTERS
+    booster_f, on_core = booster_axial_forces(z_b, m_b, T_b, 0.0, attach, acceleration)
+    core = axial_force_distribution(z_core, load_core, CORE_THRUST, 0.0,
+                                    point_forces=[(zk, N_BOOSTERS * pk) for zk, pk in on_core.items()],
+                                    acceleration=acceleration)
+    return BoosterLoadPath(z_b, m_b, lumped, T_b, booster_f, on_core, core, tuple(attach))
+
+
+def booster_parts(path: BoosterLoadPath, core_grids: Mapping[float, int]) -> tuple[list[Substructure], list[str]]:
+    """The boosters' beams (dead-load K^g of ``path.forces``) and their connections to the core grids
+    ``core_grids`` (attachment z -> grid on the axis): aft x, y; forward x, y, z, rz. Returns the parts (per
+    booster: beam, aft, forward) and the boosters' names."""
+    z_b = path.z
+    bprops = tube(R_BOOSTER, T_BOOSTER)
+    z_aft, z_fwd = path.attach
+    parts, names = [], []
+    for first, side in zip(BOOSTER_FIRST, (1.0, -1.0)):
+        x = side * BOOSTER_X
+        nodes = np.column_stack([np.full_like(z_b, x), np.zeros_like(z_b), z_b])
+        booster = beam3d(nodes=nodes, E=E_ST, G=G_ST, mass_per_length=MU_BOOSTER, compression=path.forces.compression,
+                         first_grid=first, lumped_masses=_lumped_grids(z_b, first, path.lumped), **bprops)
+        name = f"booster {'+' if side > 0 else '-'}x"
+        names.append(name)
+        parts.append(_sub(name, booster))
+        for zk, comps, tag in ((z_aft, (1, 2), "aft"), (z_fwd, (1, 2, 3, 6), "fwd")):
+            b = first + _node_at(z_b, zk, f"{tag} attachment")
+            parts.append(_sub(f"{name} {tag}", stiff_connection(core_grids[zk], (0, 0, zk), b, (x, 0, zk), comps)))
+    return parts, names
+
+
 # ---- payload ------------------------------------------------------------------------------------------
 @dataclass
 class Payload:
@@ -394,22 +451,43 @@ class Payload:
     reduce: ReduceSettings | None = None     # the Craig-Bampton settings that made ``cb`` from ``full``
 
 
+@dataclass(frozen=True)
+class PayloadDesign:
+    """The payload frame's inputs (module docstring; the defaults are the module constants): the four legs
+    (``leg``: E, G, A, I, mu) of height ``leg_height``, the central stick (``length`` in ``elements``, tube
+    ``radius`` x ``t``, ``mu`` per length) and its lumped masses (height above the stick bottom: (mass, Ixx,
+    Iyy, Izz); at stick nodes)."""
+
+    leg: Mapping = field(default_factory=lambda: dict(LEG))
+    leg_height: float = LEG_HEIGHT
+    length: float = PAYLOAD_LENGTH
+    elements: int = PAYLOAD_ELEMENTS
+    radius: float = R_PAYLOAD
+    t: float = T_PAYLOAD
+    mu: float = MU_PAYLOAD
+    masses: Mapping = field(default_factory=lambda: dict(PAYLOAD_MASSES))
+
+
 def payload_cb(acceleration: float, z_interface: float = CORE_LENGTH + UPPER_LENGTH, *,
-               cutoff_hz: float = PAYLOAD_CUTOFF_HZ, damping: float = PAYLOAD_DAMPING) -> Payload:
-    """The payload frame (module docstring) with its dead-load K^g, reduced by Craig-Bampton on the ring."""
+               cutoff_hz: float = PAYLOAD_CUTOFF_HZ, damping: float = PAYLOAD_DAMPING,
+               design: PayloadDesign | None = None) -> Payload:
+    """The payload frame (module docstring, or ``design``) with its dead-load K^g, reduced by Craig-Bampton on
+    the ring."""
+    d = design or PayloadDesign()
+    LEG, LEG_HEIGHT = d.leg, d.leg_height                          # noqa: N806 (the module's names)
     zt = z_interface + LEG_HEIGHT
     ring = {g: np.array([RING_RADIUS * np.cos(t), RING_RADIUS * np.sin(t), z_interface])
             for g, t in zip(RING_GRIDS, np.arange(4) * np.pi / 2)}
-    zs = zt + np.linspace(0.0, PAYLOAD_LENGTH, PAYLOAD_ELEMENTS + 1)
-    lumped = {zt + h: v for h, v in PAYLOAD_MASSES.items()}
-    m_stick = _lumped_node_masses(zs, np.full(PAYLOAD_ELEMENTS, MU_PAYLOAD), lumped)
+    zs = zt + np.linspace(0.0, d.length, d.elements + 1)
+    lumped = {zt + h: v for h, v in d.masses.items()}
+    m_stick = _lumped_node_masses(zs, np.full(d.elements, d.mu), lumped)
     stick_f = axial_force_distribution(zs, m_stick, m_stick.sum() * acceleration, zs[0])
     leg_mass = LEG["mu"] * LEG_HEIGHT
     n_leg = acceleration * (m_stick.sum() / 4.0 + 0.5 * leg_mass)     # mass above the leg's element
     subs = []
     stick = beam3d(nodes=np.column_stack([np.zeros_like(zs), np.zeros_like(zs), zs]), E=LEG["E"], G=G_AL,
-                   mass_per_length=MU_PAYLOAD, compression=stick_f.compression, first_grid=PAYLOAD_FIRST,
-                   lumped_masses=_lumped_grids(zs, PAYLOAD_FIRST, lumped), **tube(R_PAYLOAD, T_PAYLOAD))
+                   mass_per_length=d.mu, compression=stick_f.compression, first_grid=PAYLOAD_FIRST,
+                   lumped_masses=_lumped_grids(zs, PAYLOAD_FIRST, lumped), **tube(d.radius, d.t))
     subs.append(_sub("payload stick", stick))
     for g, p in ring.items():
         top = p + np.array([0.0, 0.0, LEG_HEIGHT])
@@ -520,20 +598,13 @@ def generic_launcher(*, g_load: float = G_LOAD, g0: float = G0, fluid_mesh: int 
     payload = payload_cb(a, z_axis[-1], cutoff_hz=payload_cutoff_hz)
 
     # boosters: node masses, then thrust from the 4.5 g condition
-    z_b = np.linspace(0.0, BOOSTER_LENGTH, BOOSTER_ELEMENTS + 1)
-    booster_lumped = {0.0: BOOSTER_NOZZLE, BOOSTER_LENGTH: BOOSTER_NOSE}
-    m_b = _lumped_node_masses(z_b, np.full(BOOSTER_ELEMENTS, MU_BOOSTER), booster_lumped)
     m_axis = _lumped_node_masses(z_axis, mu_axis, axis_lumped)
     load_axis = m_axis.copy()
     for lq in liquids.values():
         load_axis[_node_at(z_axis, lq.z_bottom, "tank bottom")] += lq.liquid_mass
     load_axis[-1] += payload.mass
-    m_total = float(load_axis.sum() + N_BOOSTERS * m_b.sum())
-    T_b = (m_total * a - CORE_THRUST) / N_BOOSTERS
-    booster_f, on_core = booster_axial_forces(z_b, m_b, T_b, 0.0, (ATTACH_AFT, ATTACH_FWD), a)
-    axis_f = axial_force_distribution(z_axis, load_axis, CORE_THRUST, 0.0,
-                                      point_forces=[(zk, N_BOOSTERS * pk) for zk, pk in on_core.items()],
-                                      acceleration=a)
+    bl = booster_load_path(z_axis, load_axis, a)
+    z_b, m_b, T_b, booster_f, on_core, axis_f = bl.z, bl.masses, bl.thrust, bl.forces, bl.on_core, bl.core
 
     subs = []
     axis = beam3d(nodes=axis_nodes, E=E_AL, G=G_AL, mass_per_length=mu_axis, compression=axis_f.compression,
@@ -542,23 +613,11 @@ def generic_launcher(*, g_load: float = G_LOAD, g0: float = G0, fluid_mesh: int 
                          compression=tank_pressure_compression(z_axis, (LH2, LOX)), **props)
     subs.append(_sub("axis", axis, pressurised))
     axial = {"axis": axis_f}
-    bprops = tube(R_BOOSTER, T_BOOSTER)
     g_aft = AXIS_FIRST + _node_at(z_axis, ATTACH_AFT, "aft attachment")
     g_fwd = AXIS_FIRST + _node_at(z_axis, ATTACH_FWD, "forward attachment")
-    for first, side in zip(BOOSTER_FIRST, (1.0, -1.0)):
-        x = side * BOOSTER_X
-        nodes = np.column_stack([np.full_like(z_b, x), np.zeros_like(z_b), z_b])
-        booster = beam3d(nodes=nodes, E=E_ST, G=G_ST, mass_per_length=MU_BOOSTER, compression=booster_f.compression,
-                         first_grid=first, lumped_masses=_lumped_grids(z_b, first, booster_lumped), **bprops)
-        name = f"booster {'+' if side > 0 else '-'}x"
-        subs.append(_sub(name, booster))
-        axial[name] = booster_f
-        b_aft = first + _node_at(z_b, ATTACH_AFT, "aft attachment")
-        b_fwd = first + _node_at(z_b, ATTACH_FWD, "forward attachment")
-        subs.append(_sub(f"{name} aft", stiff_connection(g_aft, (0, 0, ATTACH_AFT), b_aft, (x, 0, ATTACH_AFT),
-                                                         (1, 2))))
-        subs.append(_sub(f"{name} fwd", stiff_connection(g_fwd, (0, 0, ATTACH_FWD), b_fwd, (x, 0, ATTACH_FWD),
-                                                         (1, 2, 3, 6))))
+    parts, tops = booster_parts(bl, {ATTACH_AFT: g_aft, ATTACH_FWD: g_fwd})
+    subs += parts
+    axial.update({name: booster_f for name in tops})
     for g, p in payload.ring_xyz.items():
         subs.append(_sub(f"ring arm {g}", stiff_connection(top_grid, axis_nodes[-1], g, p)))
     vehicle_parts = list(subs)                    # everything but the payload: the "vehicle" substructure
@@ -583,4 +642,5 @@ def generic_launcher(*, g_load: float = G_LOAD, g0: float = G0, fluid_mesh: int 
 
 
 __all__ = ["AxialForces", "axial_force_distribution", "booster_axial_forces", "stiff_connection", "payload_cb",
-           "Payload", "Launcher", "generic_launcher", "tube"]
+           "Payload", "PayloadDesign", "Launcher", "BoosterLoadPath", "booster_load_path", "booster_parts",
+           "generic_launcher", "tube"]
