@@ -94,6 +94,7 @@ LH2_TANK = ClosedTank("LH2", z_bottom=2.0, height=18.0, fill=9.0, liquid_density
 LOX_TANK = ClosedTank("LOX", z_bottom=21.0, height=6.0, fill=3.0, liquid_density=1141.0, ullage_pressure=3.0e5,
                       radius=R_TANK, wall=WALL, bulkhead=BULKHEAD, first_grid=20001)
 SURFACE_FIRST = {"LH2": 16001, "LOX": 26001}
+EDGE_ROWS = (0.1, 0.3, 0.6)         # wall levels at these distances from each bulkhead (junction bending)
 # a compact, stiff payload (module docstring): four aluminium struts of 8e-3 m^2, 0.5 m high, a 1.6 m diameter
 # central tube of 8 mm and the launcher example's two lumped masses at 0.6 and 1.8 m up the 2.4 m tube
 SHELL_PAYLOAD = PayloadDesign(leg={"E": E_AL, "G": G_AL, "A": 8.0e-3, "I": 6.0e-5, "mu": 8.0e-3 * 2700.0},
@@ -205,7 +206,7 @@ def shell_launcher(*, g_load: float = G_LOAD, g0: float = G0, fluid_mesh: int = 
     """Build the launcher of the module docstring for thrust/mass = ``g_load`` g0 (``fluid_mesh``: the
     liquids' radial elements; the tank walls follow it, 4 fluid_mesh sectors but at least 16)."""
     a = float(g_load) * float(g0)
-    meshes = {t.name: closed_tank_mesh(t, n=fluid_mesh, dz_max=dz_max) for t in tanks}
+    meshes = {t.name: closed_tank_mesh(t, n=fluid_mesh, dz_max=dz_max, edge_rows=EDGE_ROWS) for t in tanks}
     models = {k: m.model() for k, m in meshes.items()}
     liquids = {k: wall_mesh_liquid((m.tank.radius, m.tank.height), m.tank.fill, m.tank.liquid_density, a,
                                    models[k].dofs, position=(0.0, 0.0, m.tank.z_bottom), n=fluid_mesh,

@@ -9,7 +9,9 @@ The liquid of :func:`freefree.fluids.wall_mesh_liquid` (shape "cylinder", ``n`` 
 bottom's polar grid (centre, rings at r_k = R s k / n) and the side wall's levels up to the fill height, on
 the polygon of radius R s, s = sqrt(2 pi / (n_t sin(2 pi / n_t))) (the polygon's area is pi R^2, so the
 liquid's mass is exact). The tank's mesh has exactly these nodes below the fill height, further wall levels
-up to the tank's top (at most ``dz_max`` apart) and a top bulkhead with the bottom's polar grid. Bulkhead
+up to the tank's top (at most ``dz_max`` apart), optional levels at given distances from both bulkheads
+(``edge_rows``: the wall bends at the junction with a flat bulkhead over a length of about sqrt(R t), which
+rows of a metre cannot follow) and a top bulkhead with the bottom's polar grid. Bulkhead
 quads between rings k and k + 1 are the trapezoids of the polar grid; round the centre, quads (centre,
 ring-1 nodes 2 j, 2 j + 1, 2 j + 2) (flat and convex: no collapsed quads). Every quad's normal points out of
 the tank. The wall and the bulkheads may be of different materials (a bulkhead: a sandwich as an equivalent
@@ -85,12 +87,13 @@ def sandwich_plate(face_E: float, face_t: float, core_h: float, face_rho: float,
         rho t = 2 rho_f t_f + rho_c h   ->   t = sqrt(3) d,  E = 2 E_f t_f / t,  rho = (2 rho_f t_f + rho_c h) / t
 
     >>> m = sandwich_plate(7e10, 0.002, 0.15, 2700.0, 50.0)
-    >>> round(m.E * m.t ** 3 / 12 / (7e10 * 0.002 * 0.152 ** 2 / 2), 12), round(m.rho * m.t, 6)
-    (1.0, 18.3)
+    >>> round(m.E * m.t ** 3 / 12 / (7e10 * 0.002 * 0.152 ** 2 / 2), 12), round(m.rho * m.t, 6), round(m.t, 4)
+    (1.0, 18.3, 0.2633)
     """
     d = core_h + face_t
     t = np.sqrt(3.0) * d
-    return Material(2 * face_E * face_t / t, nu, float(t), (2 * face_rho * face_t + core_rho * core_h) / t)
+    rho = (2 * face_rho * face_t + core_rho * core_h) / t
+    return Material(float(2 * face_E * face_t / t), nu, float(t), float(rho))
 
 
 @dataclass(frozen=True)
@@ -150,9 +153,10 @@ class TankMesh:
                                drawing=Drawing.of(self.grids[self.quads]))
 
 
-def closed_tank_mesh(tank: ClosedTank, n: int = 2, dz_max: float = 1.5) -> TankMesh:
+def closed_tank_mesh(tank: ClosedTank, n: int = 2, dz_max: float = 1.5, edge_rows: tuple = ()) -> TankMesh:
     """The tank's mesh (module docstring) for a liquid of ``n`` radial elements; wall levels above the fill
-    at most ``dz_max`` apart."""
+    at most ``dz_max`` apart; further levels at the distances ``edge_rows`` from both bulkheads (for the
+    bending at the wall-bulkhead junctions)."""
     if not (0 < tank.fill < tank.height):
         raise InputError(f"tank {tank.name}: the fill height must be between 0 and the height {tank.height}, "
                          f"got {tank.fill}")
@@ -164,6 +168,8 @@ def closed_tank_mesh(tank: ClosedTank, n: int = 2, dz_max: float = 1.5) -> TankM
     z_liquid = np.unique(np.round(pts[:, 2], 9))
     k_above = int(np.ceil((zt - z_liquid[-1]) / dz_max - 1e-9))
     levels = np.concatenate([z_liquid, np.linspace(z_liquid[-1], zt, k_above + 1)[1:]])
+    edges = np.concatenate([zb + np.asarray(edge_rows, float), zt - np.asarray(edge_rows, float)])
+    levels = np.unique(np.round(np.concatenate([levels, edges[(edges > zb) & (edges < zt)]]), 9))
     th = 2 * np.pi * np.arange(nt) / nt
     index: dict = {}
     nodes: list = []
