@@ -116,8 +116,8 @@ def booster_oscillation(tops) -> list[dict]:
     return [{"dof": [int(g), 1], "amplitude": 1.0} for g in tops]
 
 
-def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float = 100.0,
-                             n_modes: int = 240) -> dict[str, Path]:
+def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float = 80.0,
+                             n_modes: int = 200) -> dict[str, Path]:
     """Write the shell-tank launcher (:func:`freefree.builders.shell_launcher.shell_launcher`) as two
     substructures, both reduced in the job by Craig-Bampton with 1 % viscous modal damping on their kept
     modes ("vehicle": the wet launcher without the payload, boundary at the payload ring, the c-set grids and
@@ -141,13 +141,15 @@ def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float
                  "outputs": [{"name": "payload_iface_Fx", "unit": "N/N",
                               "interface_force": {"substructure": "payload", "component": 1}}]}
     base = {"substructures": subs, "erd": erd, "control": {"enabled": True, "method": "force"},
-            "eigen": {"n_modes": 200, "method": "dense"}}
+            "eigen": {"n_modes": 180, "method": "dense"}}
     prestress = dict(base, name="shell launcher, 4.5 g, booster oscillation, prestress cases",
                      cases=[{"name": n, "prestress": p, "control": c} for n, p, c in SHELL_PRESTRESS_CASES],
-                     frf=dict(frf_block, frequencies={"start": 30.0, "stop": 54.0, "count": 121, "clustered": True}))
+                     frf=dict(frf_block, frequencies={"start": 30.0, "stop": 54.0, "count": 97, "clustered": True,
+                                                   "points_per_mode": 3}))
     control = dict(base, name="shell launcher, 4.5 g, booster oscillation, control vs no control",
                    cases=[{"name": n, "prestress": p, "control": c} for n, p, c in SHELL_CONTROL_CASES],
-                   frf=dict(frf_block, frequencies={"start": 1.0, "stop": 54.0, "count": 266, "clustered": True}))
+                   frf=dict(frf_block, frequencies={"start": 1.0, "stop": 54.0, "count": 160, "clustered": True,
+                                                 "points_per_mode": 3}))
     paths = {"prestress": folder / "shell_launcher_prestress.json", "control": folder / "shell_launcher_control.json"}
     for key, spec in (("prestress", prestress), ("control", control)):
         paths[key].write_text(json.dumps(spec, indent=1) + "\n")
