@@ -96,7 +96,7 @@ def _serve_then(script: str, port: int) -> str:
 
 def test_every_bash_block_is_run_by_a_test_here():
     phrases = ["freefree serve          #", "freefree run examples/beam_benchmark_1.json", "up() { curl",
-               "FREEFREE_BROKER_URL=redis", "freefree example launcher"]
+               "FREEFREE_BROKER_URL=redis", "freefree example launcher", "freefree example shell_launcher"]
     assert len(BLOCKS) == len(phrases), "a README bash block has no test in tests/test_readme.py"
     for p in phrases:
         _block(p)
@@ -153,3 +153,12 @@ def test_launcher_block_runs_its_three_commands(scratch):
     assert r.returncode == 0, r.stderr[-3000:]
     assert (folder / "reduce.json").is_file() and (folder / "launcher.json").is_file()
     assert list((folder / "plots").glob("*.svg"))
+
+
+def test_shell_launcher_block_runs_its_three_commands(scratch):
+    """The shell-tank launcher's example and its two runs (what they print: tests/test_shell_launcher_job.py)."""
+    folder, env = scratch
+    r = _run(_block("freefree example shell_launcher"), folder, env, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (folder / "shell_prestress.json").is_file() and (folder / "shell_control.json").is_file()
+    assert list((folder / "shell_plots").glob("*.svg")) and list((folder / "shell_plots_control").glob("*.svg"))
