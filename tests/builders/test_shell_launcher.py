@@ -155,3 +155,23 @@ def test_tank_mesh_holds_the_liquids_wall_points_and_refuses_a_bad_fill():
     assert pre.info["bottom_thrust"] == pytest.approx(1e5 + A * (1000.0 * np.pi * 1.2 + m_structure), rel=1e-9)
     with pytest.raises(InputError, match="fill height"):
         closed_tank_mesh(ClosedTank("t", 0.0, 3.0, 3.5, 1000.0, 0.0))
+
+
+def test_in_phase_booster_forces_leave_the_payload_fx_zero(launcher):
+    """The booster-oscillation load of the example is the out-of-phase pair (one booster top pushed away from
+    the core while the other is pulled in: the same +x force on both); the in-phase pair (both outward) is
+    symmetric about the y-z plane, as the vehicle is, and gives no payload Fx (direct solve, 2 % structural
+    damping, two frequencies of the band)."""
+    from freefree import frf
+    from freefree.analysis import prepare
+    em = prepare(launcher.model, launcher.erd)
+    n = launcher.model.dofs.size
+    rows = [launcher.model.dofs.index(g, 1) for g in launcher.booster_tops]
+    rec = frf.recovery([frf.otm_output("Fx", launcher.interface_force_otm(), n, unit="N/N")], em.X, em.m_rows)
+    K = em.stiffness([])[0]
+    fx = {}
+    for name, amplitudes in (("out of phase", [1.0, 1.0]), ("in phase", [1.0, -1.0])):
+        F = frf.erd_load(em.X, em.m_rows, n, rows, amplitudes)
+        fx[name] = frf.direct_response(K, em.M, F, np.array([31.0, 42.0]), rec, structural_g=0.02)[0][0][0]
+    assert np.abs(fx["out of phase"]).min() > 0.1
+    assert np.abs(fx["in phase"]).max() < 1e-8 * np.abs(fx["out of phase"]).max()
