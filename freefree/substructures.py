@@ -48,6 +48,7 @@ from .dofsets import DofTable, describe_dof
 from .erd import rigid_body_vectors
 from .modes import fluid_mass_blocks
 from .errors import InputError
+from .frf.damping import modal_damping
 
 VISCOUS = "viscous damping"          # the assembly's name of the damping matrices (not a valid K^g name)
 
@@ -63,6 +64,7 @@ class ReduceSettings:
     damping: "float | Sequence[float] | None" = None     # zeta: one number or one per kept mode
     output_dofs: Optional[Sequence[Sequence[int]]] = None
     reference_point: Sequence[float] = (0.0, 0.0, 0.0)
+    damping_table: Optional[Sequence[Sequence[float]]] = None   # [[f_hz, zeta], ...] at the q frequencies
 
 
 @dataclass
@@ -151,8 +153,11 @@ def energy_blocks(sub: SubstructureInput) -> dict:
 
 def reduced_cb(sub: SubstructureInput, backend: str = "auto", blocks: bool = False) -> CBModel:
     """The CB model of a full substructure (``sub.reduce``): K, M, every K^g and the viscous damping
-    reduced with one T = [[I, 0], [Psi_ib, Phi_iq]]; modal damping zeta on the kept modes. With ``blocks``
-    the fluid and structure mass blocks (:func:`energy_blocks`) are reduced with the same T."""
+    reduced with one T = [[I, 0], [Psi_ib, Phi_iq]]; modal damping zeta on the kept modes, given (one number or
+    one per mode) or frequency-dependent, zeta_q = zeta(f_q) interpolated in ``damping_table`` at each q
+    coordinate's fixed-interface frequency f_q = sqrt(K_qq) / (2 pi) (:func:`freefree.frf.modal_damping`), so
+    B_qq = diag(2 zeta(f_q) omega_q). With ``blocks`` the fluid and structure mass blocks
+    (:func:`energy_blocks`) are reduced with the same T."""
     r = sub.reduce
     extra = dict(sub.geometric_stiffness)
     if sub.damping is not None:
@@ -165,12 +170,17 @@ def reduced_cb(sub: SubstructureInput, backend: str = "auto", blocks: bool = Fal
         extra[ERD_NN] = A[R:, R:]
         columns = {ERD_NR: A[R:, :R], ERD_RN_T: A[:R, R:].T}
     try:
-        return craig_bampton(sub.K, sub.M, sub.dofs, r.boundary, n_modes=r.n_modes, cutoff_hz=r.cutoff_hz,
-                             residual_dofs=list(r.residual_dofs) or None, extra_matrices=extra,
-                             damping=r.damping, output_dofs=r.output_dofs, reference_point=r.reference_point,
-                             backend=backend, name=sub.name, columns=columns)
+        cb = craig_bampton(sub.K, sub.M, sub.dofs, r.boundary, n_modes=r.n_modes, cutoff_hz=r.cutoff_hz,
+                           residual_dofs=list(r.residual_dofs) or None, extra_matrices=extra,
+                           damping=r.damping, output_dofs=r.output_dofs, reference_point=r.reference_point,
+                           backend=backend, name=sub.name, columns=columns)
+        if r.damping_table is not None:
+            if r.damping is not None:
+                raise InputError("give damping or damping_table, not both")
+            cb.damping = modal_damping(cb.frequencies_hz, table=r.damping_table, what="reduce.damping_table")
     except InputError as exc:
         raise InputError(f"substructure {sub.name!r}: {exc}") from None
+    return cb
 
 
 def received_cb(sub: SubstructureInput) -> CBModel:

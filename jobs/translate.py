@@ -29,7 +29,7 @@ def substructure_input(sub, mats: dict) -> SubstructureInput:
     r = sub.reduce
     reduce = None if r is None else ReduceSettings(
         boundary=[tuple(d) for d in r.boundary], n_modes=r.n_modes, cutoff_hz=r.cutoff_hz,
-        residual_dofs=[tuple(d) for d in r.residual_dofs], damping=r.damping,
+        residual_dofs=[tuple(d) for d in r.residual_dofs], damping=r.damping, damping_table=r.damping_table,
         output_dofs=None if r.output_dofs is None else [tuple(d) for d in r.output_dofs],
         reference_point=r.reference_point)
     kw = _matrices_of(mats)

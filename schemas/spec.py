@@ -107,6 +107,9 @@ class ReduceSpec(Strict):
     damping: Optional[Union[float, list[float]]] = Field(
         None, description="modal damping ratio of the kept modes: one number, or one per kept mode in order "
         "(residual vectors get the first one's value when one number is given, else 0)")
+    damping_table: Optional[list[tuple[float, float]]] = Field(
+        None, description="frequency-dependent modal damping: [[f_hz, zeta], ...], interpolated linearly at each "
+        "kept mode's (and residual vector's) fixed-interface frequency, constant beyond the ends")
     output_dofs: Optional[list[DofRef]] = Field(None, description="rows of the displacement/acceleration "
                                                 "recovery matrix (default: every interior DOF)")
     reference_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -116,6 +119,14 @@ class ReduceSpec(Strict):
         z = self.damping if isinstance(self.damping, list) else [self.damping or 0.0]
         if any(not (v >= 0) for v in z):
             raise ValueError(f"reduce.damping: damping ratios must be >= 0, got {self.damping}")
+        if self.damping_table is not None:
+            if self.damping is not None:
+                raise ValueError("reduce: give damping or damping_table, not both")
+            t = self.damping_table
+            if not t or any(not (0 <= zeta < float("inf")) or not (0 <= f < float("inf")) for f, zeta in t):
+                raise ValueError(f"reduce.damping_table: rows [f_hz >= 0, zeta >= 0] expected, got {t}")
+            if any(b[0] <= a[0] for a, b in zip(t, t[1:])):
+                raise ValueError("reduce.damping_table: frequencies must be strictly increasing")
         if self.n_modes is None and self.cutoff_hz is None:
             raise ValueError("reduce: give n_modes and/or cutoff_hz (how many fixed-interface modes to keep)")
         return self
@@ -503,7 +514,8 @@ class AnalysisJob(_Job):
             return self
         if not self.frf.damping.viscous:
             damped = [s.name for s in self.substructures or []
-                      if s.damping is not None or (s.reduce is not None and s.reduce.damping is not None)]
+                      if s.damping is not None or (s.reduce is not None and (s.reduce.damping is not None
+                                                                             or s.reduce.damping_table is not None))]
             if damped:
                 raise ValueError(f"substructures {damped} bring their own damping, which the frequency response "
                                  "uses only with frf.damping.viscous: true (it then adds to frf.damping's modal or "

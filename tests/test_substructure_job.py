@@ -303,6 +303,27 @@ def test_per_mode_damping_of_a_reduced_substructure_is_carried_into_the_system(b
             dict(upper, reduce={"boundary": BOUNDARY, "n_modes": 5, "damping": [0.01, -0.02]})]})
 
 
+def test_frequency_dependent_damping_of_a_reduced_substructure(beams):
+    """reduce.damping_table [[f_hz, zeta], ...]: each kept mode (and residual vector) gets zeta interpolated at
+    its fixed-interface frequency f = sqrt(K_qq) / (2 pi), constant beyond the table's ends, so the stored CB
+    damping is diag(2 zeta(f) omega); giving damping too, or a decreasing table, is refused."""
+    folder, _, _, upper = beams
+    table = [[11.0, 0.01], [80.0, 0.03]]
+    raw = run_spec(folder, {"type": "reduce", "name": "upper_t", "substructures": [
+        dict(upper, reduce={"boundary": BOUNDARY, "n_modes": 5, "damping_table": table})]}, "red_t.json",
+        output_dir=folder / "upper_t.cb")
+    omega = np.sqrt(np.diag(np.load(raw["files"]["stiffness"]))[6:])
+    f = omega / (2 * np.pi)
+    zeta = np.where(f <= 11.0, 0.01, np.where(f >= 80.0, 0.03, 0.01 + 0.02 * (f - 11.0) / 69.0))
+    assert f.min() < 11.0 < np.median(f) < 80.0 < f.max()           # below, inside and beyond the table
+    np.testing.assert_allclose(np.diag(np.load(raw["files"]["damping"]))[6:], 2 * zeta * omega, rtol=1e-12)
+    for bad, msg in (({"damping": 0.01, "damping_table": table}, "not both"),
+                     ({"damping_table": [[50.0, 0.01], [20.0, 0.02]]}, "strictly increasing")):
+        with pytest.raises(ValueError, match=msg):
+            parse_spec({"type": "reduce", "substructures": [
+                dict(upper, reduce={"boundary": BOUNDARY, "n_modes": 5, **bad})]})
+
+
 def test_launcher_tank_pressure_is_a_self_equilibrated_follower_prestress(launcher_job):
     """The ullage pressure's K^g_follower + K^cor: no rigid-body residual (so K_rr is that of K), a
     nonsymmetric system solved by the general eigen solver, tension stiffening the lateral bending; the job
