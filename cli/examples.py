@@ -11,6 +11,10 @@ the paper's four prestress cases, controlled: K, K + K^g_dead, K + K^g_follower 
 pressure) and all together (nonsymmetric: modal superposition on the right and left modes). ``payload_reduce.json`` is the
 reduce-and-check job of the payload alone.
 
+The shell-tank launcher (``write_shell_launcher_job``): the tanks as closed shells with their liquids on the
+wall meshes, both substructures reduced in the job with frequency-dependent viscous damping, the paper's
+booster-oscillation load case in its four prestress cases and the control comparison.
+
 The box tank (``write_box_tank_job``) as an analysis job: the paper's tank with water, its flexible 1 mm walls
 as shell quads (their drawing beside the matrices), free (the two pendulum modes unstable) and controlled, with
 the first modes' shapes at every grid (``eigen.shapes``) for the portal's viewer.
@@ -61,6 +65,9 @@ def _substructure_files(folder: Path, sub, drawing: Drawing | None = None) -> di
                               "damping": r.damping, "reference_point": [float(v) for v in r.reference_point]}
         if r.n_modes is not None:
             template["reduce"]["n_modes"] = int(r.n_modes)
+        if r.damping_table is not None:
+            template["reduce"].pop("damping")
+            template["reduce"]["damping_table"] = [[float(f), float(z)] for f, z in r.damping_table]
     return substructure_entry(template, refs)
 
 
@@ -119,9 +126,10 @@ def booster_oscillation(tops) -> list[dict]:
 def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float = 80.0,
                              n_modes: int = 200) -> dict[str, Path]:
     """Write the shell-tank launcher (:func:`freefree.builders.shell_launcher.shell_launcher`) as two
-    substructures, both reduced in the job by Craig-Bampton with 1 % viscous modal damping on their kept
-    modes ("vehicle": the wet launcher without the payload, boundary at the payload ring, the c-set grids and
-    the booster tops; "payload" on its ring), and two analysis specs: ``shell_launcher_prestress.json``, the
+    substructures, both reduced in the job by Craig-Bampton with frequency-dependent viscous modal damping on
+    their kept modes (``reduce.damping_table``: :data:`freefree.builders.shell_launcher.DAMPING_TABLE`)
+    ("vehicle": the wet launcher without the payload, boundary at the payload ring, the c-set grids and the
+    booster tops; "payload" on its ring), and two analysis specs: ``shell_launcher_prestress.json``, the
     paper's four prestress cases (controlled) under the booster-oscillation load over 30-54 Hz, and
     ``shell_launcher_control.json``, all prestress together without and with control over 1-54 Hz; both
     recover the payload's interface force Fx. The vehicle keeps its fixed-interface modes below ``cutoff_hz``, at
@@ -129,8 +137,7 @@ def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float
     from freefree.builders.shell_launcher import shell_launcher
     folder.mkdir(parents=True, exist_ok=True)
     L = shell_launcher(fluid_mesh=fluid_mesh)
-    vehicle, payload = L.substructure_inputs(L.vehicle_reduce(cutoff_hz=cutoff_hz, n_modes=n_modes, damping=0.01),
-                                             payload_damping=0.01)
+    vehicle, payload = L.substructure_inputs(L.vehicle_reduce(cutoff_hz=cutoff_hz, n_modes=n_modes))
     drawings = L.drawings()
     subs = [_substructure_files(folder / "shell_vehicle", vehicle, drawings["vehicle"]),
             _substructure_files(folder / "shell_payload", payload, drawings["payload"])]

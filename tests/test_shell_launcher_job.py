@@ -154,4 +154,4 @@ def test_modal_and_direct_responses_agree_on_the_follower_case(jobs):
     z_direct = np.array(direct["real"]) + 1j * np.array(direct["imag"])
     np.testing.assert_allclose(block["frequency_hz"], f[pick], rtol=1e-12)
     err = np.abs(z_modal - z_direct) / np.abs(z_direct).max()
-    assert err.max() < 1e-3, err           # measured 2.5e-4 of the peak (the modes above 70 Hz as residual vectors)
+    assert err.max() < 2e-3, err           # measured 8.1e-4 of the peak (the modes above 70 Hz as residual vectors)

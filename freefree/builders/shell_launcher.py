@@ -68,7 +68,7 @@ ERD point (0, 0, 0) (the core engine); c-set: grid 1 components 1, 2, 3, 6 and g
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -100,6 +100,10 @@ EDGE_ROWS = (0.1, 0.3, 0.6)         # wall levels at these distances from each b
 SHELL_PAYLOAD = PayloadDesign(leg={"E": E_AL, "G": G_AL, "A": 8.0e-3, "I": 6.0e-5, "mu": 8.0e-3 * 2700.0},
                               leg_height=0.5, length=2.4, elements=4, radius=0.8, t=0.008, mu=150.0,
                               masses={0.6: (2000.0, 800.0, 800.0, 900.0), 1.8: (2400.0, 1500.0, 1500.0, 1200.0)})
+
+# viscous modal damping of both parts' fixed-interface modes, zeta(f) at each mode's frequency: 0.5 % for the
+# sloshing (the vehicle's fluid modes lie below 2 Hz), 1 % at 5 Hz rising to 1.5 % at 60 Hz for the structure
+DAMPING_TABLE = ((0.0, 0.005), (5.0, 0.01), (60.0, 0.015))
 
 # beam segments of the core: (name, first grid, z stations, mass per length)
 AFT_SKIRT = ("aft skirt", 1, (0.0, 1.0, 2.0), 400.0)
@@ -142,24 +146,21 @@ class ShellLauncher:
         return float(sum(T * z for T, z in self.thrust.values()) - self.total_mass * self.acceleration * self.cg[2])
 
     def vehicle_reduce(self, cutoff_hz: float = 100.0, n_modes: int | None = None,
-                       damping: float | None = 0.01) -> ReduceSettings:
+                       damping_table=DAMPING_TABLE) -> ReduceSettings:
         """CB settings of the vehicle: its boundary is the payload ring, the c-set grids (engine, top) and
         the booster tops (the excitation), every DOF of those grids; fixed-interface modes below
-        ``cutoff_hz`` (at most ``n_modes``) with modal damping ``damping``."""
+        ``cutoff_hz`` (at most ``n_modes``), damped by ``damping_table`` (zeta at each mode's frequency)."""
         grids = [self.erd.cset[0][0], TOP_GRID, *self.booster_tops, *RING_GRIDS]
         return ReduceSettings(boundary=[(g, c) for g in grids for c in range(1, 7)], n_modes=n_modes,
-                              cutoff_hz=cutoff_hz, damping=damping, reference_point=(0.0, 0.0, 0.0))
+                              cutoff_hz=cutoff_hz, damping_table=damping_table, reference_point=(0.0, 0.0, 0.0))
 
     def substructure_inputs(self, vehicle_reduce: ReduceSettings | None = None,
-                            payload_damping: float | None = None) -> list[SubstructureInput]:
+                            damping_table=DAMPING_TABLE) -> list[SubstructureInput]:
         """"vehicle" (the wet launcher without the payload; full, with its fluid set, reduced in the job with
-        ``vehicle_reduce``) and "payload" (full, with its CB settings; ``payload_damping`` replaces their modal
-        damping)."""
+        ``vehicle_reduce``) and "payload" (full, with its CB settings, its modes damped by ``damping_table``)."""
         v = self.merged_vehicle()
         full = self.payload.full
-        r = self.payload.reduce
-        pr = ReduceSettings(r.boundary, r.n_modes, r.cutoff_hz, r.residual_dofs, payload_damping, r.output_dofs,
-                            r.reference_point)
+        pr = replace(self.payload.reduce, damping=None, damping_table=damping_table)
         return [SubstructureInput("vehicle", v.dofs, v.stiffness, v.mass,
                                   {**v.geometric_stiffness, "follower_correction": v.follower_correction},
                                   fluid_set=list(v.fluid_set), reduce=vehicle_reduce),
@@ -285,4 +286,5 @@ def shell_launcher(*, g_load: float = G_LOAD, g0: float = G0, fluid_mesh: int = 
                          masses, cg, tuple(tops), info)
 
 
-__all__ = ["ShellLauncher", "shell_launcher", "spider", "LH2_TANK", "LOX_TANK", "WALL", "BULKHEAD", "SHELL_PAYLOAD"]
+__all__ = ["ShellLauncher", "shell_launcher", "spider", "LH2_TANK", "LOX_TANK", "WALL", "BULKHEAD", "SHELL_PAYLOAD",
+           "DAMPING_TABLE"]
