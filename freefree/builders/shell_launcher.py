@@ -64,7 +64,10 @@ payload's coupled lateral mode falls in the booster-oscillation band (30-54 Hz):
 | payload (``SHELL_PAYLOAD``) | 4 Al struts 8e-3 m^2, 0.5 m; tube R 0.8 m x 8 mm, 2.4 m | 2 t at 0.6 m, 2.4 t at 1.8 m |
 | payload, fixed at the ring | first lateral pair 42.0 Hz (the stick example's: 9.7 Hz), 4.8 t | CB on the ring |
 
-ERD point (0, 0, 0) (the core engine); c-set: grid 1 components 1, 2, 3, 6 and grid 37 components 1, 2.
+Damping (``DAMPING_TABLE``, for the job's Craig-Bampton reductions: viscous modal damping of every kept mode,
+zeta(f) interpolated at its fixed-interface frequency): 0.5 % for the sloshing (below 2 Hz), 1 % at 5 Hz rising
+to 1.5 % at 60 Hz for the structure. ERD point (0, 0, 0) (the core engine); c-set: grid 1 components 1, 2, 3,
+6 and grid 37 components 1, 2.
 """
 from __future__ import annotations
 

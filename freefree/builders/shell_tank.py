@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..erd import rigid_body_vectors
 from ..errors import InputError
 from ..fluids import liquid_wall_points
 from ..formats.drawing import Drawing
@@ -251,7 +252,6 @@ def closed_tank_prestress(mesh: TankMesh, acceleration: float, top_force: float 
 
 def tank_rigid_mass(model: StructuralModel) -> tuple[float, np.ndarray]:
     """Mass and c.g. of a structural model from its rigid-body mass (translations of X about the origin)."""
-    from ..erd import rigid_body_vectors
     X = rigid_body_vectors(model.dofs, (0.0, 0.0, 0.0)).toarray()
     mrr = X.T @ (model.mass @ X)
     m = float(mrr[0, 0])
