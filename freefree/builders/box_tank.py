@@ -17,14 +17,16 @@ Both return a :class:`BoxTank`: the analysis model, the ERD settings and the liq
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..analysis import ErdSettings, Model
 from ..fluids import LiquidModel, box_mesh_lines, merge, rigid_tank, rigid_tank_liquid, wall_mesh_liquid
 from .common import StructuralModel
-from .shell import box_shell
+from .shell import box_shell, box_shell_mesh
+from .shell_kg import ShellMesh
+from .tank_wall import tank_wall_prestress
 
 A, B, HEIGHT, FILL = 0.2, 0.2, 0.25, 0.2
 RHO_WATER, G = 1000.0, 9.81
@@ -76,14 +78,26 @@ def dry_levels(fill: float = FILL, height: float = HEIGHT, dz: float | None = No
     return np.linspace(fill, height, k + 1)[1:]
 
 
-def flexible_box_tank(n: int = 8, E: float = E_AL, t: float = T_WALL) -> BoxTank:
-    """Flexible shell walls (coupling (3)); ``n`` elements across the tank (liquid and walls)."""
+def flexible_box_tank(n: int = 8, E: float = E_AL, t: float = T_WALL, wall_prestress: bool = False) -> BoxTank:
+    """Flexible shell walls (coupling (3)); ``n`` elements across the tank (liquid and walls).
+
+    ``wall_prestress``: the walls carry the membrane prestress of the tank standing in gravity (their own
+    weight and the water's hydrostatic pressure, held at the bottom: :func:`.tank_wall.tank_wall_prestress`)
+    as the geometric stiffness "dead". Its work in a rigid rotation is the whole dead-load ERD K_rr, the
+    liquid's -m g h (the hydrostatic lever term, here in the walls' hoop and membrane stresses, so the liquid
+    is merged without ``erd_point``) and the walls' own -m_wall g z_wall."""
     x, y, z_wet = box_mesh_lines(A, B, FILL, n)
     z = np.concatenate([z_wet, dry_levels(n=n)])
     walls = box_shell(A, B, HEIGHT, x, y, z, E=E, nu=NU_AL, t=t, rho=RHO_AL)
     liquid = wall_mesh_liquid((A, B, HEIGHT), FILL, RHO_WATER, G, walls.dofs, position=(0, 0, 0), n=n,
                               first_grid=SURFACE_FIRST_GRID)
-    merged = merge(walls, liquid, erd_point=(0, 0, 0))
+    if wall_prestress:
+        mesh = ShellMesh(*box_shell_mesh(A, B, HEIGHT, x, y, z), E=E, nu=NU_AL, t=t, rho=RHO_AL)
+        dead = tank_wall_prestress(mesh, acceleration=G, liquid_density=RHO_WATER, fill_height=FILL,
+                                   model=walls).model.geometric_stiffness["dead"]
+        merged = merge(replace(walls, geometric_stiffness={"dead": dead}), liquid)
+    else:
+        merged = merge(walls, liquid, erd_point=(0, 0, 0))
     xyz = walls.dofs.xyz[::6]
     grids = walls.dofs.grid[::6]
     rim = (np.abs(xyz[:, 2]) < 1e-12) & ((np.abs(np.abs(xyz[:, 0]) - A / 2) < 1e-12) |

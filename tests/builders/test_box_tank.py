@@ -154,3 +154,33 @@ def test_the_liquid_reduced_to_a_few_modes_keeps_the_rigid_body_properties_and_t
     first = [lateral_family_hz(analyse_case(e, CaseSpec("c", [], True), EigenSettings(12))["modes"], n=1)[0]
              for e in (em, ref)]                  # the first lateral (c.g.-shifting) sloshing mode
     assert first[0] == pytest.approx(first[1], rel=2e-4)
+
+
+def test_walls_with_their_hydrostatic_prestress_carry_the_whole_dead_load_krr(tanks):
+    """The flexible tank with its walls' membrane prestress in gravity (own weight and hydrostatic pressure,
+    held at the bottom) as K^g "dead", the liquid merged without the ERD-form lever term: the uncontrolled
+    lateral K_rr is the dead-load value -(m_liq g h_liq + m_wall g z_wall) about the mid-bottom ERD point;
+    after control the modes are those of the tank without wall prestress (the prestress acts on the rigid
+    rotations), and the uncontrolled pendulum mode is more unstable by the walls' weight."""
+    from freefree.builders.box_tank import wall_rigid_body
+    tank = flexible_box_tank(n=6, wall_prestress=True)
+    em = prepare(tank.model, tank.erd)
+    m_wall, cg_wall, _ = wall_rigid_body()
+    expected = -(RHO_WATER * A * B * FILL * G * FILL / 2 + m_wall * G * cg_wall[2])
+    krr = em.stiffness(["dead"])[0].rr
+    np.testing.assert_allclose(np.diag(krr)[3:5], expected, rtol=1e-6)
+    assert expected == pytest.approx(-8.775, abs=1e-3)
+    eig = EigenSettings(n_modes=16)
+    free = analyse_case(em, CaseSpec("free", ["dead"], False), eig)
+    ctrl = analyse_case(em, CaseSpec("control", ["dead"], True), eig)
+    _, _, free_bare, ctrl_bare = tanks["flexible"]
+    # the control moment stiffness grows by the walls' weight term (the free surface's share is the same; the
+    # prestressed walls change the condensed K_rm K_mm^-1 K_mr by 0.1 %)
+    extra = np.diag(ctrl["control"]["moment_stiffness"]) - np.diag(ctrl_bare["control"]["moment_stiffness"])
+    np.testing.assert_allclose(extra[3:5], m_wall * G * cg_wall[2], rtol=2e-3)
+    assert ctrl["max_rigid_frequency_hz"] < 2e-4
+    elastic = [m["frequency_hz"] for m in ctrl["modes"][6:16]]
+    np.testing.assert_allclose(elastic, [m["frequency_hz"] for m in ctrl_bare["modes"][6:16]], rtol=2e-4)
+    lam = min(m["eigenvalue"] for m in free["modes"])
+    lam_bare = min(m["eigenvalue"] for m in free_bare["modes"])
+    assert lam < lam_bare < 0
