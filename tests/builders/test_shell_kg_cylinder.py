@@ -90,3 +90,39 @@ def test_internal_pressure_raises_the_lobar_frequencies_by_its_membrane_stresses
         assert rise / expected == pytest.approx(1.0, abs=0.06), n
         # the bare modes against Donnell: the mesh error grows with n (measured 1.045, 1.079, 1.123, 1.173)
         assert 1.0 < bare[n] / donnell(1, n, length, t) < 1.2, n
+
+
+def test_the_bending_mode_of_a_long_tensioned_cylinder_rises_as_a_tensioned_beams():
+    """n = 1 (beam bending, outside Donnell's range) of a cylinder L = 10 R under an axial membrane tension
+    N_z: a simply supported beam with tension P = 2 pi R N_z, mu omega^2 = EI (pi / L)^4 + P (pi / L)^2,
+    mu = 2 pi R rho t, I = pi R^3 t; the tension's share P (pi / L)^2 / mu is what K^g adds (t = 40 mm)."""
+    length, t, n_z = 10.0, 0.04, 2.0e6
+    wall, K, M, keep = cylinder(24, 40, length, t)
+    KG = shell_geometric_stiffness(wall, [0.0, n_z, 0.0]).tocsr()
+    mu, inertia, tension, k = 2 * np.pi * R * RHO * t, np.pi * R ** 3 * t, 2 * np.pi * R * n_z, np.pi / length
+
+    z = wall.nodes[:, 2]
+
+    def first_bending(A, near):
+        """The mode near ``near`` whose cross-sections translate sideways as a whole (sin(pi z / L) in u_x and
+        u_y: a bending pair comes in any mix of the two); many ovalling shell modes (n >= 2) lie below it on
+        this thin wall."""
+        w, V = spla.eigsh(A[keep][:, keep].tocsc(), k=12, M=M[keep][:, keep].tocsc(), sigma=near, which="LM")
+        full = np.zeros((wall.n_dof, V.shape[1]))
+        full[keep] = V
+        shape = np.sin(np.pi * z / length)
+        translations = np.sqrt(sum(np.linalg.norm(full[i::6], axis=0) ** 2 for i in range(3)))
+        lateral = np.hypot(shape @ full[0::6], shape @ full[1::6])     # the pair's x and y parts together
+        fit = lateral / (np.linalg.norm(shape) * translations)        # 1: every section moves as one
+        j = int(np.argmax(fit))
+        assert fit[j] > 0.5, fit[j]
+        return float(w[j])
+
+    beam, string = E * inertia * k ** 4 / mu, tension * k ** 2 / mu
+    bare, tensioned = first_bending(K, beam), first_bending(K + KG, beam + string)
+    # the bare beam mode within 1 % of Euler-Bernoulli (shear and the shell's ovalling lower it a little)
+    # the bare mode is Timoshenko's more than Euler-Bernoulli's at L = 10 R: shear deformation (1 / (1 + 2.6
+    # (pi R / L)^2) = 0.80 for a thin tube, kappa = 1/2) and rotary inertia; measured 0.7835 of the EB value
+    assert 0.75 < bare / beam < 0.80
+    # the rise is the tension's share, whatever the bare mode (measured 1.0005)
+    assert (tensioned - bare) / string == pytest.approx(1.0, abs=0.005)
