@@ -65,3 +65,12 @@ def store_factory(tmp_path, database_url):
     """Stores on one data directory and one database (per backend)."""
     from jobs.store import Store
     return lambda: Store(tmp_path / "data", database_url)
+
+
+@pytest.fixture(scope="module")
+def receiver():
+    """A webhook receiver on 127.0.0.1 (:class:`tests.webhook_receiver.Receiver`) for a module's tests."""
+    from tests.webhook_receiver import Receiver
+    r = Receiver()
+    yield r
+    r.server.shutdown()

@@ -5,21 +5,13 @@ from __future__ import annotations
 
 import time
 
-import pytest
 
 from jobs.clock import now
 from jobs.settings import Settings
 from jobs.webhooks import deliver, deliver_due
-from tests.webhook_receiver import Receiver, verify_delivery
+from tests.webhook_receiver import verify_delivery
 
 SECRET = "records-secret"
-
-
-@pytest.fixture(scope="module")
-def receiver():
-    r = Receiver()
-    yield r
-    r.server.shutdown()
 
 
 def settings(receiver, tmp_path) -> Settings:

@@ -11,19 +11,12 @@ import time
 import pytest
 
 from tests.service.conftest import base_env, free_port, start, stop, wait_job
-from tests.webhook_receiver import Receiver, verify_delivery
+from tests.webhook_receiver import verify_delivery
 from tests.service.test_api import upload_spec
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(180)]
 
 SECRET = "s3cret-for-tests"
-
-
-@pytest.fixture(scope="module")
-def receiver():
-    r = Receiver()
-    yield r
-    r.server.shutdown()
 
 
 def hook_settings(receiver) -> dict:
