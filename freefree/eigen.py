@@ -48,7 +48,11 @@ from .krylov import RitzPairs, arnoldi_pairs, block_krylov_schur
 TWO_PI = 2.0 * np.pi
 DENSE_MAX = 400           # ERD systems up to this size go to LAPACK (the crossover measured in benchmarks/)
 GGEV_MAX = 200            # nonsymmetric systems up to this size: every pair by LAPACK ggev
-BLOCK_TOL = 1e-12         # relative Ritz residual at convergence of the block solver (tol = 0)
+# relative Ritz residual at convergence of every sparse solver when the spec's tol is 0: the eigenvalues come
+# out quadratic in it (to about 1e-14 relative at the benchmark families), and ARPACK's own default, machine
+# epsilon, costs a fifth more solves there (shell cylinder: 94 against 78) for digits no result prints
+DEFAULT_TOL = 1e-12
+RESIDUAL_LIMIT = 1e-3     # relative residual of K q - lambda M q above which a solve's modes are refused
 
 
 @dataclass
@@ -204,6 +208,16 @@ def relative_residual(K: Bordered, MV: np.ndarray, lam: np.ndarray, V: np.ndarra
     return float(np.max(np.linalg.norm(res, axis=0) / scale, initial=0.0))
 
 
+def checked_residual(residual: float, limit: float = RESIDUAL_LIMIT) -> float:
+    """``residual`` (:func:`relative_residual` of a solve's modes), or SolverError above ``limit``: modes
+    that far from satisfying K q = lambda M q are not a result (the accurate ones are below 1e-5)."""
+    if not residual <= limit:
+        raise SolverError(f"the eigen solve's modes do not satisfy K q = lambda M q: relative residual "
+                          f"{residual:.3g} (at most {limit:g} expected); try eigen.method 'dense' or another "
+                          "eigen.shift_hz")
+    return residual
+
+
 def _dense_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, max_tries: int):
     Kd, Md = K.to_dense(), M.to_dense()
     Kd = 0.5 * (Kd + Kd.T)
@@ -241,14 +255,14 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
         n = K.shape[0]
         if settings.algorithm == "arpack":
             with threadpool_limits(limits=1):     # ARPACK's small dense products are fastest on one thread
-                lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol, settings.ncv)
+                lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol or DEFAULT_TOL, settings.ncv)
         else:
             d = mass_scaling(M)[:, None]
             r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
-                                   block=settings.block, tol=tol or BLOCK_TOL)
+                                   block=settings.block, tol=tol or DEFAULT_TOL)
             lam, V = refined_ritz(op, M, r.vectors / d, k)
             record = {"library": "block Krylov-Schur shift-invert (freefree.krylov), bordered Schur solve",
-                      "tol": tol or BLOCK_TOL, **r.stats.to_dict()}
+                      "tol": tol or DEFAULT_TOL, **r.stats.to_dict()}
         return lam, V, sigma, op, attempt, record
     raise SolverError(f"no shift below the lowest eigenvalue found after {max_tries} tries "
                       f"(last sigma {sigma:.4g})")
@@ -377,7 +391,7 @@ def _general_shift_invert(K: Bordered, M: Bordered, k: int, sigma: float, backen
         break
     else:
         raise SolverError(f"K - sigma M stays singular after {max_tries} shifts (last sigma {sigma:.4g})")
-    tol = tol or BLOCK_TOL
+    tol = tol or DEFAULT_TOL
     d = mass_scaling(M)[:, None]
     right = _general_pairs(op.solve, M, d, want, settings, tol)
     lam = sigma + 1.0 / right.values
@@ -431,9 +445,28 @@ def _general_pairs(solve, M: Bordered, d: np.ndarray, want: int, settings: "Kryl
     if settings.algorithm == "arpack":
         dv = d[:, 0]
         with threadpool_limits(limits=1):     # ARPACK's small dense products are fastest on one thread
-            return arnoldi_pairs(lambda v: dv * solve(M.matvec(v / dv)), n, want, tol=tol, ncv=settings.ncv)
-    return block_krylov_schur(lambda V: d * solve(M.matvec(V / d)), n, want, hermitian=False,
-                              block=settings.block, tol=tol)
+            pairs = arnoldi_pairs(lambda v: dv * solve(M.matvec(v / dv)), n, want, tol=tol, ncv=settings.ncv)
+        if vectors_independent(pairs.vectors):
+            return pairs
+    pairs = block_krylov_schur(lambda V: d * solve(M.matvec(V / d)), n, want, hermitian=False,
+                               block=settings.block, tol=tol)
+    if settings.algorithm == "arpack":
+        # ARPACK computes each eigenvector from the Schur form on its own, and for a repeated eigenvalue (the
+        # controlled rigid modes of a follower case) it may return one vector twice; the block solver keeps
+        # the Schur basis of the whole invariant subspace
+        pairs.stats.note = "ARPACK returned linearly dependent eigenvectors: solved again by block Krylov-Schur"
+    return pairs
+
+
+def vectors_independent(V: np.ndarray, max_condition: float = 1e10) -> bool:
+    """Whether the columns of V, each scaled to unit length, are linearly independent: their condition
+    number sigma_max / sigma_min at most ``max_condition`` (distinct eigenvectors are; a vector returned
+    twice gives about 1e16)."""
+    if V.shape[1] == 0:
+        return True
+    U = V / np.maximum(np.linalg.norm(V, axis=0), np.finfo(float).tiny)
+    s = np.linalg.svd(U, compute_uv=False)
+    return bool(s[-1] > 0 and s[0] / s[-1] <= max_condition)
 
 
 def two_sided_ritz(op: "BorderedShiftInvert", M: Bordered, X: np.ndarray, Psi: np.ndarray):
@@ -522,8 +555,8 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                 name = "dense" if uses_dense(n, n_modes, method, dense_max) else choose_backend(backend)
                 sol = _general_shift_invert(K, M, n_modes, sigma, name, tol, left_vectors, settings, max_tries,
                                             operator)
-                sol.solver["max_relative_residual"] = relative_residual(
-                    K, M.matvec(sol.vectors), sol.eigenvalues, sol.vectors, sol.solver["shift"])
+                sol.solver["max_relative_residual"] = checked_residual(relative_residual(
+                    K, M.matvec(sol.vectors), sol.eigenvalues, sol.vectors, sol.solver["shift"]))
         sol.solver["seconds"] = time.perf_counter() - t0
         sol.solver["threads"] = threads
         return sol
@@ -544,7 +577,7 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                     "factor_nnz": op.factor.factor_nnz, "factor_seconds": op.factor_seconds, **record,
                     "block_passes": op.n_passes, "operator_solves": op.n_solves}
     lam, V, residual = _normalised(K, M, lam, V, sigma_used)
-    info.update({"shift": sigma_used, "shift_retries": tries, "max_relative_residual": residual,
+    info.update({"shift": sigma_used, "shift_retries": tries, "max_relative_residual": checked_residual(residual),
                  "threads": threads, "seconds": time.perf_counter() - t0,
                  "sturm_check": "passed: no eigenvalue below the shift" if info["n_negative_pivots"] == 0
                  else "not available for this backend at this size"})

@@ -66,12 +66,16 @@ class KrylovStats:
     orthogonalization_seconds: float
     converged: int
     max_residual: float
+    note: str | None = None         # why this solver ran instead of the one asked for
 
     def to_dict(self) -> dict:
-        return {"block_size": self.block_size, "basis_size": self.basis_size, "block_passes": self.block_passes,
-                "restarts": self.restarts, "solve_seconds": self.solve_seconds,
-                "orthogonalization_seconds": self.orthogonalization_seconds, "converged": self.converged,
-                "max_ritz_residual": self.max_residual}
+        out = {"block_size": self.block_size, "basis_size": self.basis_size, "block_passes": self.block_passes,
+               "restarts": self.restarts, "solve_seconds": self.solve_seconds,
+               "orthogonalization_seconds": self.orthogonalization_seconds, "converged": self.converged,
+               "max_ritz_residual": self.max_residual}
+        if self.note:
+            out["note"] = self.note
+        return out
 
 
 @dataclass

@@ -143,3 +143,57 @@ def test_a_factor_that_cannot_fit_is_refused_with_its_size(monkeypatch):
     monkeypatch.setattr(factor, "available_memory", lambda: 1000)
     with pytest.raises(SolverError, match=r"needs about .* GiB, more than the .* GiB of memory available"):
         analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method="lanczos", backend="superlu"))
+
+
+def test_follower_beam_controlled_rigid_pair_at_every_size():
+    """The controlled follower beam has a double zero eigenvalue; ARPACK's Arnoldi sometimes returns one of
+    its eigenvectors twice (on the right or the left pass: 4 of these 13 sizes with MKL 2026.2), which
+    would wreck the two-sided Rayleigh-Ritz. Those runs are redone by the block solver: at every size the
+    modes satisfy K q = lambda M q, the rigid pair stays at zero, and the flexible eigenvalues equal
+    those of the dense shift-inverted matrix (LAPACK geev)."""
+    for n_el in range(140, 400, 20):
+        em = follower_beam(n_el)
+        r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method="lanczos"))
+        sol = r.solution
+        assert sol.solver["max_relative_residual"] < 1e-6, n_el
+        assert np.max(relative_residuals(r.stiffness, em.M, sol)[2:]) < 1e-6, n_el
+        assert np.max(np.abs(sol.eigenvalues[:2])) < (2 * np.pi * 1e-5) ** 2, n_el
+        if n_el % 60 == 20:           # the dense shift-inverted matrix (geev; ggev loses digits as n grows)
+            sigma = sol.solver["shift"]
+            Kd, Md = r.stiffness.to_dense(), em.M.to_dense()
+            theta = la.eigvals(la.solve(Kd - sigma * Md, Md))
+            lam = np.sort_complex(sigma + 1 / theta[np.argsort(-np.abs(theta))[:10]])
+            # both lose digits of the first flexible mode as the elements shorten (eps ||K|| / lambda_3)
+            np.testing.assert_allclose(sol.eigenvalues[2:], lam[2:], rtol=1e-6)
+
+
+def test_dependent_arnoldi_vectors_are_solved_again_by_the_block_solver(monkeypatch):
+    """A stand-in for ARPACK that returns its first eigenvector twice: the pairs come from block Krylov-Schur
+    instead, independent, with the reason recorded, and the modes are those of the plain run."""
+    em = follower_beam(160)
+    settings = EigenSettings(n_modes=10, method="lanczos", left_vectors=False)
+    plain = analyse_case(em, FOLLOWER, settings).solution
+    real = eigen.arnoldi_pairs
+
+    def duplicated(*args, **kwargs):
+        r = real(*args, **kwargs)
+        r.vectors[:, 1] = r.vectors[:, 0]
+        return r
+
+    monkeypatch.setattr(eigen, "arnoldi_pairs", duplicated)
+    sol = analyse_case(em, FOLLOWER, settings).solution
+    assert "block Krylov-Schur" in sol.solver["right"]["note"]
+    assert "note" not in plain.solver["right"]
+    assert sol.solver["max_relative_residual"] < 1e-6
+    assert eigen.vectors_independent(sol.vectors)
+    np.testing.assert_allclose(sol.eigenvalues[2:], plain.eigenvalues[2:], rtol=1e-9)
+
+
+def test_modes_far_from_the_pencil_are_refused():
+    """A solve whose modes do not satisfy K q = lambda M q raises instead of returning them."""
+    from freefree.errors import SolverError
+    assert eigen.checked_residual(1e-8) == 1e-8
+    with pytest.raises(SolverError, match="relative residual 1"):
+        eigen.checked_residual(1.0)
+    with pytest.raises(SolverError):
+        eigen.checked_residual(float("nan"))
