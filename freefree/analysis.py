@@ -209,16 +209,18 @@ def prepare(model: Model, erd: ErdSettings) -> ErdModel:
 
 def residuals(erd_model: ErdModel, prestress: Sequence[str]) -> dict:
     """Residual forces ||K X_r|| of each rigid-body vector and residual moments X'KX of the case."""
-    A = erd_model.model.stiffness
-    for name in prestress:
-        A = A + (erd_model.model.follower_correction if name == CORRECTION
-                 else erd_model.model.geometric_stiffness[name])
-    KX = A @ erd_model.X
-    KX = KX.toarray() if sp.issparse(KX) else np.asarray(KX)
+    model, X = erd_model.model, erd_model.X
+    parts = [model.stiffness] + [model.follower_correction if name == CORRECTION
+                                 else model.geometric_stiffness[name] for name in prestress]
+    KX = sum(_dense(A @ X) for A in parts)          # (K + sum K^g) X without forming the sum
     return {
         "force_norm": {str(c): float(np.linalg.norm(KX[:, j])) for j, c in enumerate(erd_model.components)},
         "moments": np.asarray(erd_model.X.T @ KX).tolist(),
     }
+
+
+def _dense(A) -> np.ndarray:
+    return A.toarray() if sp.issparse(A) else np.asarray(A)
 
 
 def fluid_fractions(erd_model: ErdModel, vectors: np.ndarray) -> np.ndarray | None:

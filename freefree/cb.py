@@ -77,7 +77,6 @@ import scipy.sparse.linalg as spla
 
 from .dofsets import DofTable, describe_dof
 from .erd import rigid_body_vectors
-from .eigen import DEFAULT_TOL
 from .errors import InputError, SolverError
 from .factor import factorize
 
@@ -218,7 +217,9 @@ def _fixed_interface_modes(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, factor, n_m
                                     dtype=float)
         k = min(n_i - 2, limit if n_modes is not None else 20)
         while True:
-            lam, V = spla.eigsh(K_ii, k=k, M=M_ii, sigma=0.0, OPinv=opinv, which="LM", tol=DEFAULT_TOL,
+            # converged to machine precision (ARPACK's default tol): a reduction is kept and reused, and the
+            # same part reduced by another process must give the same CB model to round-off
+            lam, V = spla.eigsh(K_ii, k=k, M=M_ii, sigma=0.0, OPinv=opinv, which="LM",
                                 v0=np.random.default_rng(7).standard_normal(n_i))
             order = np.argsort(lam)
             lam, V = lam[order], V[:, order]

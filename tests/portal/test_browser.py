@@ -279,8 +279,9 @@ def test_a_folder_fills_the_launcher_template_by_its_paths(browser, portal_serve
     d.get(url)
     if all_css(d, "#api-key"):
         by_css(d, "#api-key").send_keys(KEYS["alice"] + "\n")
+    folder_input = wait_css(d, "#upload-folder")          # rendered by the matrices view once signed in
     before = len(all_css(d, "#upload-log li.ok"))
-    by_css(d, "#upload-folder").send_keys(str(folder))
+    folder_input.send_keys(str(folder))
     n_files = sum(1 for p in folder.rglob("*") if p.suffix in (".csv", ".npz"))
     wait(d, lambda d: len(all_css(d, "#upload-log li.ok")) - before == n_files, 120, "folder uploaded")
     assert "skipped (not a matrix file)" in by_css(d, "#upload-log").text          # the spec files
