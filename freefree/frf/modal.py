@@ -8,7 +8,8 @@ q = sum_i phi_i eta_i, uncoupled:
 
 The formula holds unchanged for the rigid modes (lambda ~ 0 after control) and for unstable pendulum modes
 (lambda < 0, uncontrolled). A viscous C is projected, C_r = Phi' C Phi; if it is diagonal it adds to
-2 zeta_i w_i, otherwise the modal equations are coupled and solved per frequency (small dense solve).
+2 zeta_i w_i, otherwise the modal equations are coupled and solved per frequency (small dense solve,
+:mod:`~freefree.frf.coupled`).
 
 Residual vectors (modal truncation augmentation): the static response to the excitation shape that the kept
 modes miss. K is singular (rigid modes) or indefinite (pendulum modes), so the load is first freed of the
@@ -32,13 +33,13 @@ import scipy.sparse as sp
 
 from ..erd import Bordered
 from ..errors import InputError
+from .coupled import per_frequency, uncoupled_coordinates
 from .damping import _clean, structural_damping
 from .direct import _BorderedComplexSolve
 from .grid import TWO_PI
 from .outputs import Recovery
 
 _CHUNK_ENTRIES = 1 << 17          # modal coordinates per frequency chunk (2 MiB: stays in cache, measured)
-_COUPLED_ENTRIES = 1 << 22        # coupled modal solve: matrix entries per batch of frequencies (64 MiB)
 
 
 @dataclass
@@ -192,40 +193,9 @@ class ModalResponse:
         f = self.freqs_hz if freqs_hz is None else np.asarray(freqs_hz, dtype=float)
         w = TWO_PI * f
         lam_c, c = self._diag_terms()
-        p = self.modal_force
-        if self.C_offdiag is None:
-            # eta = p / D with D = Dr + i Di, as p (Dr - i Di) / (Dr^2 + Di^2) in real arithmetic
-            Dr = lam_c.real[:, None] - (w * w)[None, :]
-            Di = c[:, None] * w[None, :]
-            if self.structural_g:
-                Di += lam_c.imag[:, None]
-            den = Dr * Dr
-            den += Di * Di
-            zero = den == 0
-            if np.any(zero):                   # lambda = 0 exactly at 0 Hz: no (undefined) response
-                den[zero] = np.inf
-            np.divide(1.0, den, out=den)
-            eta = np.empty(Dr.shape, dtype=complex)
-            eta.real = Dr * den
-            eta.imag = Di * den
-            eta.imag *= -1.0
-            eta *= p[:, None]
-            return eta
-        nb = p.size
-        eta = np.empty((nb, w.size), dtype=complex)
-        step = max(1, _COUPLED_ENTRIES // max(nb * nb, 1))
-        for s in range(0, w.size, step):
-            ws = w[s:s + step]
-            A = (1j * ws)[:, None, None] * self.C_offdiag[None, :, :]
-            idx = np.arange(nb)
-            A[:, idx, idx] += lam_c[None, :] - (ws * ws)[:, None] + 1j * c[None, :] * ws[:, None]
-            try:
-                eta[:, s:s + step] = np.linalg.solve(A, np.broadcast_to(p, (ws.size, nb))[..., None])[..., 0].T
-            except np.linalg.LinAlgError:
-                raise InputError("frf.frequencies: the coupled modal equations are singular at a frequency of "
-                                 f"the grid ({ws.min() / TWO_PI:g}..{ws.max() / TWO_PI:g} Hz), e.g. 0 Hz with "
-                                 "rigid modes") from None
-        return eta
+        if self.C_offdiag is None:                 # lambda = 0 at 0 Hz: zero response
+            return uncoupled_coordinates(lam_c, c, self.modal_force, w)
+        return per_frequency(lam_c, c, self.C_offdiag, self.modal_force, w)
 
     def displacements(self, S) -> np.ndarray:
         """Z = S q = (S Phi) eta (n_s x n_freq), in frequency chunks: eta is never all in memory, and a
@@ -308,29 +278,15 @@ class BiorthogonalResponse:
     info: dict = field(default_factory=dict)
 
     def coordinates(self, w: np.ndarray) -> np.ndarray:
-        """eta (k x n_freq) at circular frequencies ``w``; coupled solves (batched) when C couples the modes."""
+        """eta (k x n_freq) at circular frequencies ``w``; coupled solves per frequency (batched,
+        :func:`~freefree.frf.coupled.per_frequency`) when C couples the modes."""
         lam = self.eigenvalues * (1.0 + 1j * self.structural_g)
         c = 2.0 * self.zeta * np.sqrt(np.abs(self.eigenvalues.real))
-        k = lam.size
         if self.C_modal is None:
             D = lam[:, None] - (w * w)[None, :] + 1j * c[:, None] * w[None, :]
             D[D == 0] = np.inf                   # lambda = 0 exactly at 0 Hz: no (undefined) response
             return self.modal_force[:, None] / D
-        eta = np.empty((k, w.size), dtype=complex)
-        step = max(1, _COUPLED_ENTRIES // max(k * k, 1))
-        idx = np.arange(k)
-        for s in range(0, w.size, step):
-            ws = w[s:s + step]
-            A = (1j * ws)[:, None, None] * self.C_modal[None, :, :]
-            A[:, idx, idx] += lam[None, :] - (ws * ws)[:, None] + 1j * c[None, :] * ws[:, None]
-            b = np.broadcast_to(self.modal_force, (ws.size, k))[..., None]
-            try:
-                eta[:, s:s + step] = np.linalg.solve(A, b)[..., 0].T
-            except np.linalg.LinAlgError:
-                raise InputError("frf.frequencies: the coupled modal equations are singular at a frequency of the "
-                                 f"grid ({ws.min() / TWO_PI:g}..{ws.max() / TWO_PI:g} Hz), e.g. 0 Hz with rigid "
-                                 "modes") from None
-        return eta
+        return per_frequency(lam, c, self.C_modal, self.modal_force, w)
 
     def displacements(self, S) -> np.ndarray:
         """Z = S q (n_s x n_freq) in frequency chunks (eta is never all in memory)."""
