@@ -20,7 +20,8 @@ Modules, each importing only those above it:
 - :mod:`~freefree.frf.excitation`: complex amplitudes and the ERD load Ftilde;
 - :mod:`~freefree.frf.outputs`: DOF and OTM outputs and their recovery row map S;
 - :mod:`~freefree.frf.direct`: the direct solve of (1) per frequency (bordered Schur, complex factors);
-- :mod:`~freefree.frf.coupled`: the modal equations solved, uncoupled or coupled by a viscous C;
+- :mod:`~freefree.frf.coupled`: the modal equations solved, uncoupled or coupled by a viscous C (reduced once to
+  first-order form, or per frequency);
 - :mod:`~freefree.frf.modal`: modal superposition, residual vectors, the bi-orthogonal nonsymmetric case;
 - :mod:`~freefree.frf.results`: peaks, curves, comparison of cases, CSV, SVG, the result block.
 """

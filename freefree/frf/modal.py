@@ -8,8 +8,8 @@ q = sum_i phi_i eta_i, uncoupled:
 
 The formula holds unchanged for the rigid modes (lambda ~ 0 after control) and for unstable pendulum modes
 (lambda < 0, uncontrolled). A viscous C is projected, C_r = Phi' C Phi; if it is diagonal it adds to
-2 zeta_i w_i, otherwise the modal equations are coupled and solved per frequency (small dense solve,
-:mod:`~freefree.frf.coupled`).
+2 zeta_i w_i, otherwise the modal equations are coupled: :mod:`~freefree.frf.coupled` splits off the modes
+it leaves uncoupled and solves the others reduced once to first-order (state-space) form, or per frequency.
 
 Residual vectors (modal truncation augmentation): the static response to the excitation shape that the kept
 modes miss. K is singular (rigid modes) or indefinite (pendulum modes), so the load is first freed of the
@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from ..erd import Bordered
 from ..errors import InputError
-from .coupled import per_frequency, uncoupled_coordinates
+from .coupled import CoupledSolver, coupled_solver, per_frequency, uncoupled_coordinates
 from .damping import _clean, structural_damping
 from .direct import _BorderedComplexSolve
 from .grid import TWO_PI
@@ -179,6 +179,9 @@ class ModalResponse:
     C_offdiag: np.ndarray | None = None    # coupled viscous part of Phi' C Phi (None: uncoupled)
     c_diag: np.ndarray | None = None       # diagonal of Phi' C Phi added to 2 zeta w
     info: dict = field(default_factory=dict)
+    coupling_tol: float = 1e-10            # entries of C_offdiag up to this times _coupling_scale couple nothing
+    coupled_method: str = "auto"           # see freefree.frf.coupled.coupled_solver (its solver)
+    _solver: CoupledSolver | None = field(default=None, init=False, repr=False, compare=False)
 
     def _diag_terms(self) -> tuple[np.ndarray, np.ndarray]:
         b = self.basis
@@ -188,14 +191,26 @@ class ModalResponse:
             c = c + self.c_diag
         return lam_c, c
 
+    def coupled(self) -> CoupledSolver:
+        """The solver of the coupled modal equations for this response's grid, built once (the state-space
+        reduction or the per-frequency solve, :func:`~freefree.frf.coupled.coupled_solver`); its choice is
+        recorded in ``info``."""
+        if self._solver is None:
+            lam_c, c = self._diag_terms()
+            drop = self.coupling_tol * _coupling_scale(self.c_diag, self.C_offdiag)
+            self._solver = coupled_solver(lam_c, c, self.C_offdiag, self.modal_force, TWO_PI * self.freqs_hz,
+                                          drop=drop, solver=self.coupled_method)
+            self.info.update(self._solver.info)
+        return self._solver
+
     def coordinates(self, freqs_hz: np.ndarray | None = None) -> np.ndarray:
-        """eta (nb x n_freq), equation (2); coupled solve per frequency when C couples the modes."""
+        """eta (nb x n_freq), equation (2); the coupled solver when C couples the modes."""
         f = self.freqs_hz if freqs_hz is None else np.asarray(freqs_hz, dtype=float)
         w = TWO_PI * f
+        if self.C_offdiag is not None:
+            return self.coupled().coordinates(w)
         lam_c, c = self._diag_terms()
-        if self.C_offdiag is None:                 # lambda = 0 at 0 Hz: zero response
-            return uncoupled_coordinates(lam_c, c, self.modal_force, w)
-        return per_frequency(lam_c, c, self.C_offdiag, self.modal_force, w)
+        return uncoupled_coordinates(lam_c, c, self.modal_force, w)     # lambda = 0 at 0 Hz: zero response
 
     def displacements(self, S) -> np.ndarray:
         """Z = S q = (S Phi) eta (n_s x n_freq), in frequency chunks: eta is never all in memory, and a
@@ -220,16 +235,24 @@ class ModalResponse:
         return rec.combine(self.displacements(rec.S), self.freqs_hz)
 
 
+def _coupling_scale(c_diag: np.ndarray | None, C_offdiag: np.ndarray | None) -> float:
+    """The scale of Phi' C Phi the coupling tolerance is relative to: its largest entry."""
+    return max(float(np.abs(c_diag).max(initial=0.0)) if c_diag is not None else 0.0,
+               float(np.abs(C_offdiag).max(initial=0.0)) if C_offdiag is not None else 0.0, np.finfo(float).tiny)
+
+
 def modal_response(eigenvalues: np.ndarray, vectors: np.ndarray, M: Bordered, K: Bordered, F: np.ndarray,
                    freqs_hz: np.ndarray, zeta: np.ndarray, *, residual_vectors: bool = False,
                    structural_g: float = 0.0, C: Bordered | None = None, shift_hz: float = 1.0,
-                   backend: str = "auto", coupling_tol: float = 1e-10) -> ModalResponse:
+                   backend: str = "auto", coupling_tol: float = 1e-10,
+                   coupled_method: str = "auto") -> ModalResponse:
     """Modal superposition of (1) on the modes (``eigenvalues``, mass-normalised ``vectors``) of the ERD
     system (K, M), for one load vector Ftilde ``F`` ((R+M,), complex) and damping ratios ``zeta`` per mode.
 
     ``residual_vectors``: augment with the residual vectors of Re F and Im F (:func:`modal_basis`).
     ``C``: a viscous ERD matrix, projected Phi' C Phi; diagonal (off-diagonal below ``coupling_tol`` of the
-    diagonal) it adds to 2 zeta w, else the modal equations are solved coupled."""
+    diagonal) it adds to 2 zeta w, else the modal equations are solved coupled (``coupled_method``: the solver of
+    :func:`~freefree.frf.coupled.coupled_solver`; the solver is built here, so ``info`` says which runs)."""
     g = structural_damping(structural_g)
     M, K, C = _clean(M), _clean(K), _clean(C)
     F = np.asarray(F)
@@ -248,13 +271,15 @@ def modal_response(eigenvalues: np.ndarray, vectors: np.ndarray, M: Bordered, K:
         Cr = basis.vectors.T @ C.matvec(basis.vectors)
         d = np.diag(Cr).copy()
         o = Cr - np.diag(d)
-        scale = max(float(np.abs(d).max(initial=0.0)), float(np.abs(o).max(initial=0.0)), np.finfo(float).tiny)
         cdiag = d
-        if np.abs(o).max(initial=0.0) > coupling_tol * scale:
+        if np.abs(o).max(initial=0.0) > coupling_tol * _coupling_scale(d, o):
             off, coupled = o, True
     info = {"method": "modal", "modes_used": basis.n_modes, "residual_vectors_used": basis.n_residual,
             "structural_g": g, "viscous_coupled": coupled, **basis.info}
-    return ModalResponse(basis, p, f, g, off, cdiag, info)
+    resp = ModalResponse(basis, p, f, g, off, cdiag, info, coupling_tol, coupled_method)
+    if coupled:
+        resp.coupled()
+    return resp
 
 
 @dataclass

@@ -13,6 +13,7 @@ from freefree.dofsets import DofTable
 from freefree.eigen import lowest_modes
 from freefree.erd import erd_transform
 from freefree.errors import InputError
+from freefree.frf.coupled import EIGEN_COST_SOLVES
 
 ENDS = [(1, 2), (11, 2)]
 TWO_PI = 2 * np.pi
@@ -143,19 +144,29 @@ def test_modal_all_modes_equals_direct_with_equivalent_damping(control):
         assert rel(a, d) < 1e-8
 
 
-def test_coupled_viscous_damper_modal_equals_direct():
+@pytest.mark.parametrize("g", [0.0, 0.03])
+@pytest.mark.parametrize("method, n_freq", [("auto", 60), ("auto", 200), ("state-space eigen", 60),
+                                            ("per-frequency", 200)])
+def test_coupled_viscous_damper_modal_equals_direct(method, n_freq, g):
+    """All modes kept, a dashpot coupling them (the rigid rotation too): modal = direct, on either solver of
+    the coupled modal equations (auto: per frequency on a short grid, reduced once on a long one)."""
     em, b, K, sol = beam_case()
     rows = b.dofs.indices([(3, 2), (8, 2)])
     Cabs = np.zeros((22, 22))
     Cabs[np.ix_(rows, rows)] = 4.0 * np.array([[1.0, -1.0], [-1.0, 1.0]])    # a dashpot between two points
     C = erd_transform(sp.csr_matrix(Cabs), em.X, em.m_rows)
-    f = frf.frequency_grid(2.0, 300.0, 60)
+    f = frf.frequency_grid(2.0, 300.0, n_freq)
     F = frf.excitation_load(b.dofs, em.X, em.m_rows, [{"dof": [6, 2], "amplitude": 1.0}])
     rec = frf.recovery([frf.dof_output("tip", b.dofs, [11, 2])], em.X, em.m_rows)
-    resp = frf.modal_response(sol.eigenvalues, sol.vectors, em.M, K, F, f, np.full(22, 0.01), C=C)
+    resp = frf.modal_response(sol.eigenvalues, sol.vectors, em.M, K, F, f, np.full(22, 0.01), C=C,
+                              structural_g=g, coupled_method=method)
     assert resp.info["viscous_coupled"]
+    auto_eigen = method == "auto" and n_freq >= EIGEN_COST_SOLVES[bool(g)]
+    expected = "state-space eigen" if method == "state-space eigen" or auto_eigen else "per-frequency"
+    assert resp.info["coupled_solver"] == expected
+    assert resp.info["coupled_modes"] == 22 and resp.info["coupled_rigid_modes"] == 2
     zeta_C = frf.modal_damping_matrix(em.M, sol.eigenvalues, sol.vectors, np.full(22, 0.01))
-    yd, _ = frf.direct_response(K, em.M, F, f, rec, C=C + zeta_C)
+    yd, _ = frf.direct_response(K, em.M, F, f, rec, C=C + zeta_C, structural_g=g)
     assert rel(resp.recover(rec)[0], yd[0]) < 1e-8
 
 
