@@ -3,6 +3,7 @@
     python benchmarks/frf_modal.py                         # modal: 500 modes x 2000 frequencies x 20 outputs
     python benchmarks/frf_modal.py --direct 50000 --direct-freqs 3     # + direct FRF of a ~50k-DOF solid
     python benchmarks/frf_modal.py --direct 20000 --backends pardiso superlu --workers 1 2
+    python benchmarks/frf_modal.py --coupled-modes 200 --coupled-freqs 264    # the coupled rows' size
 
 Modal problem (random, fixed seed): an ERD system of 500 DOF (R = 6) whose modes are the unit vectors, 6 rigid
 modes (lambda = 0) and 494 elastic ones between 1 and 2000 Hz, zeta between 0.5 % and 5 %, one complex load
@@ -13,6 +14,14 @@ vector, 20 acceleration outputs through a dense random OTM. Rows:
   output matrix applied to its modal accelerations.
 The two must agree (max relative difference printed). Times are the best of ``--repeat`` runs, the two codes
 interleaved.
+
+Coupled modal problem (random, fixed seed): ``--coupled-modes`` modes, 3 rigid ones uncoupled (lambda = 0), 3
+rigid ones (lambda ~ 1e-14) and 90 % of the elastic ones coupled by a dense symmetric PSD viscous C_off (the
+frequency-dependent modal damping of Craig-Bampton parts couples so), ``--coupled-freqs`` frequencies, g = 0
+(real state matrix) and g = 0.02 (complex). Rows: the modal coordinates by the dense solve per frequency
+(the baseline, 1.00x) and by the state-space reduction (freefree/frf/coupled.py: eigendecomposition once,
+checked, then a product per frequency), as ratios to the baseline of the same run, with the cost of the
+reduction's set-up in per-frequency solves (what ``EIGEN_COST_SOLVES`` of freefree/frf/coupled.py is from).
 
 Direct problem: a free-free hexahedral block (benchmarks/models.py), ERD-transformed (6 ERD components,
 3-2-1 c-set), elastic K with structural damping g = 0.02, a unit force at a top corner, 20 outputs; one
@@ -113,6 +122,59 @@ def bench_modal(repeat: int) -> list[tuple[str, float, str]]:
     return rows
 
 
+# ---- coupled modal equations --------------------------------------------------------------------
+def coupled_problem(n_modes: int = 200, seed: int = 11):
+    rng = np.random.default_rng(seed)
+    n_el = n_modes - 6
+    lam = np.concatenate([np.zeros(3), rng.uniform(-1, 1, 3) * 1e-14,
+                          (2 * np.pi * np.sort(rng.uniform(5.0, 150.0, n_el))) ** 2])
+    zeta = np.concatenate([np.zeros(6), rng.uniform(0.005, 0.03, n_el)])
+    coupled = np.zeros(n_modes, bool)
+    coupled[3:6] = True
+    coupled[6 + rng.permutation(n_el)[:int(0.9 * n_el)]] = True
+    B = np.zeros((n_modes, n_modes))
+    B[coupled] = rng.standard_normal((coupled.sum(), n_modes)) * 0.3
+    C = B @ B.T
+    p = rng.standard_normal(n_modes) + 1j * rng.standard_normal(n_modes)
+    return lam, zeta, C, p
+
+
+def bench_coupled(repeat: int, n_modes: int, n_freq: int) -> list[tuple[str, float, str]]:
+    from freefree.frf.coupled import EIGEN_COST_SOLVES
+    from freefree.frf.modal import ModalBasis, ModalResponse
+    lam, zeta, C, p = coupled_problem(n_modes)
+    d = np.diag(C).copy()
+    basis = ModalBasis(lam, np.eye(n_modes), zeta, n_modes, 0)
+    freqs = np.linspace(30.0, 54.0, n_freq)
+    rows = []
+    for g in (0.0, 0.02):
+        def run(method, g=g):
+            r = ModalResponse(basis, p, freqs, g, C - np.diag(d), d, {}, coupled_method=method)
+            return r.coordinates(), r
+        def setup(g=g):
+            ModalResponse(basis, p, freqs, g, C - np.diag(d), d, {}, coupled_method="state-space eigen").coupled()
+        best = {"per-frequency": np.inf, "state-space eigen": np.inf, "setup": np.inf}
+        out = {}
+        for _ in range(repeat):            # interleaved, so that both see the same load on a shared machine
+            for method in ("per-frequency", "state-space eigen"):
+                t, out[method] = best_of(lambda: run(method), 1)
+                best[method] = min(best[method], t)
+            best["setup"] = min(best["setup"], best_of(setup, 1)[0])
+        eta_ref, (eta, r) = out["per-frequency"][0], out["state-space eigen"]
+        diff = float(np.abs(eta - eta_ref).max() / np.abs(eta_ref).max())
+        base = best["per-frequency"]
+        kind = "real" if g == 0 else "complex"
+        head = f"coupled {r.info['coupled_modes']} of {n_modes} modes x {n_freq} freqs, g = {g:g} ({kind} Mx)"
+        rows.append((f"{head}: per-frequency solve", base, "1.00x (baseline)"))
+        rows.append((f"{head}: state-space eigen", best["state-space eigen"],
+                     f"{base / best['state-space eigen']:.2f}x faster, max rel. diff {diff:.1e}, "
+                     f"set-up = {best['setup'] / (base / n_freq):.0f} per-frequency solves "
+                     f"(EIGEN_COST_SOLVES {EIGEN_COST_SOLVES[g != 0]})"))
+        if r.info["coupled_solver"] != "state-space eigen" or diff > 1e-10:
+            raise SystemExit(f"state-space reduction not taken or off: {r.info}, {diff:.3e}")
+    return rows
+
+
 # ---- direct ---------------------------------------------------------------------------------------
 _DIRECT: dict = {}
 
@@ -183,6 +245,8 @@ def main() -> None:
     ap.add_argument("--backends", nargs="+", default=["auto"])
     ap.add_argument("--workers", nargs="+", type=int, default=[1])
     ap.add_argument("--threads", type=int, default=1, help="BLAS/MKL threads per worker (all rows alike)")
+    ap.add_argument("--coupled-modes", type=int, default=200, help="modes of the coupled modal problem (0: skip)")
+    ap.add_argument("--coupled-freqs", type=int, default=264)
     a = ap.parse_args()
     rows = bench_modal(a.repeat)
     print("modal FRF: 500 modes x 2000 frequencies x 20 outputs (seconds, best of %d)" % a.repeat)
@@ -190,6 +254,13 @@ def main() -> None:
     print(f"|{'-' * 46}|{'-' * 11}|------")
     for name, t, note in rows:
         print(f"| {name:<44} | {t:9.4f} | {note}")
+    if a.coupled_modes:
+        rows = bench_coupled(a.repeat, a.coupled_modes, a.coupled_freqs)
+        print(f"\ncoupled modal coordinates (seconds, best of {a.repeat}; compare the ratios, not the seconds)")
+        print(f"| {'code path':<92} | {'seconds':>9} | note")
+        print(f"|{'-' * 94}|{'-' * 11}|------")
+        for name, t, note in rows:
+            print(f"| {name:<92} | {t:9.4f} | {note}")
     if a.direct:
         from freefree.factor import choose_backend
         backends = [choose_backend(b) for b in a.backends]

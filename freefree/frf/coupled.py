@@ -42,9 +42,11 @@ RIGID_HZ = 1e-3                   # below this a mode is rigid (as freefree.anal
 # nearly defective cases the difference elsewhere on the grid was up to 10x that at them (60 random cases),
 # so this keeps the whole grid within about 1e-9.
 CHECK_TOL = 1e-10
-# The eigendecomposition of Mx costs about as many per-frequency solves of the coupled modes (OpenBLAS, 50 to
-# 300 coupled modes, measured with benchmarks/frf_modal.py): real Mx (g = 0) and complex Mx (g != 0).
-EIGEN_COST_SOLVES = {False: 100, True: 250}
+# The state-space set-up (eigendecomposition, solves, check) costs about as many per-frequency solves of the
+# coupled modes, real Mx (g = 0) and complex Mx (g != 0): measured 80 to 160 and 230 to 320 (OpenBLAS, one
+# thread, 50 to 300 coupled modes; benchmarks/frf_modal.py prints it), a frequency's product after it 2 to 10 %
+# of a solve. Shorter grids are solved per frequency.
+EIGEN_COST_SOLVES = {False: 120, True: 300}
 SOLVERS = ("auto", "state-space eigen", "per-frequency")
 
 
