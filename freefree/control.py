@@ -55,8 +55,13 @@ def phi_mr(K: Bordered, *, symmetric: bool | None = None, backend: str = "auto",
     try:
         f = factorize(K.mm, symmetric=symmetric, backend=backend, reuse=ordering)
         phi = -np.asarray(f.solve(rhs)).reshape(rhs.shape)
+        last = np.inf
         for _ in range(refinement_steps):        # iterative refinement on the same factor
             residual = rhs + np.asarray(K.mm @ phi)
+            norm = float(np.abs(residual).max())
+            if norm <= _REFINED * _scale(K, phi, rhs) or norm > 0.5 * last:    # at round-off: done
+                break
+            last = norm
             phi -= np.asarray(f.solve(residual)).reshape(rhs.shape)
     except SolverError as exc:
         raise InputError(f"K_mm is singular ({exc}): the c-set does not restrain the model, or the model "
@@ -66,7 +71,17 @@ def phi_mr(K: Bordered, *, symmetric: bool | None = None, backend: str = "auto",
     return phi
 
 
-def phi_mr_shifted(K: Bordered, solve_shifted, sigma: float, *, rtol: float = 1e-16,
+_REFINED = 1e-16       # backward error ||K_mr + K_mm phi|| / (||K_mm|| ||phi|| + ||K_mr||) of a converged phi_mr
+
+
+def _scale(K: Bordered, phi: np.ndarray, rhs: np.ndarray) -> float:
+    """||K_mm|| ||phi|| + ||K_mr|| (infinity norms): the scale of the residual K_mr + K_mm phi's round-off."""
+    kmm_norm = float(abs(K.mm).sum(axis=1).max()) if hasattr(K.mm, "tocsr") else float(
+        np.abs(K.mm).sum(axis=1).max())
+    return kmm_norm * float(np.abs(phi).max()) + float(np.abs(rhs).max()) + np.finfo(float).tiny
+
+
+def phi_mr_shifted(K: Bordered, solve_shifted, sigma: float, *, rtol: float = _REFINED,
                    max_iter: int = 30) -> np.ndarray | None:
     """phi_mr from the factor of the *shifted* m-block A_mm = K_mm - sigma M_mm that shift-invert Lanczos
     needs anyway, so that one factorization serves control and eigen solve:
@@ -78,14 +93,12 @@ def phi_mr_shifted(K: Bordered, solve_shifted, sigma: float, *, rtol: float = 1e
     ||K_mr + K_mm phi|| <= rtol (||K_mm|| ||phi|| + ||K_mr||) or when the residual stops falling (round-off);
     None if it does not converge (then K_mm is factorized directly)."""
     rhs = np.asarray(K.mr, dtype=float)
-    kmm_norm = float(abs(K.mm).sum(axis=1).max()) if hasattr(K.mm, "tocsr") else float(
-        np.abs(K.mm).sum(axis=1).max())
     phi = -solve_shifted(rhs)
     last = np.inf
     for _ in range(max_iter):
         residual = rhs + np.asarray(K.mm @ phi)
         norm = float(np.abs(residual).max())
-        scale = kmm_norm * float(np.abs(phi).max()) + float(np.abs(rhs).max()) + np.finfo(float).tiny
+        scale = _scale(K, phi, rhs)
         if not np.isfinite(norm):
             return None
         if norm <= rtol * scale or (norm > 0.5 * last and norm <= 1e-10 * scale):
