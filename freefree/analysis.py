@@ -290,8 +290,10 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> C
             erd_model.remember_ordering(operator.factor)
             phi = phi_mr_shifted(K, operator.solve_mm, sigma)
             phi_shared = phi is not None
-        if phi is None:       # K_mm not positive definite: factorize it directly; the shifted factor stays
-            phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend, ordering=erd_model.fill_ordering)
+        if phi is None:       # too slow a contraction, or K_mm not positive definite: factorize it directly,
+            # on the shifted factor's symbolic analysis where the patterns agree; the shifted factor stays
+            phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend, ordering=erd_model.fill_ordering,
+                         share=operator.factor)
     else:
         phi = phi_mr(K, symmetric=symmetric, backend=eigen.backend, ordering=erd_model.fill_ordering)
     # Rayleigh-Ritz on the rigid subspace: bounds of the pendulum eigenvalues that place the shift (of the

@@ -35,25 +35,28 @@ import numpy as np
 
 from .erd import Bordered
 from .errors import InputError, SolverError
-from .factor import FillOrdering, factorize
+from .factor import Factor, FillOrdering, factorize
 
 METHODS = ("force", "strain_energy")
 
 
 def phi_mr(K: Bordered, *, symmetric: bool | None = None, backend: str = "auto",
-           refinement_steps: int = 2, ordering: FillOrdering | None = None) -> np.ndarray:
+           refinement_steps: int = 2, ordering: FillOrdering | None = None, share: Factor | None = None
+           ) -> np.ndarray:
     """phi_mr = -K_mm^-1 K_mr: the m-set motion that keeps the m-set in equilibrium under a unit
     rigid motion of each ERD component (one factorization of K_mm, R solves).
 
     Iterative refinement on the same factor drives the residual K_mr + K_mm phi to round-off: the
     controlled rigid-body stiffness [I phi'] Ktilde' [I; phi] = phi' (K_mr + K_mm phi) is that residual,
     so it sets how close to zero the controlled rigid-body frequencies come. ``ordering``: the fill
-    ordering of the shifted factorization of the same m-block (:class:`freefree.factor.FillOrdering`)."""
+    ordering of the shifted factorization of the same m-block (:class:`freefree.factor.FillOrdering`);
+    ``share``: that factorization itself, whose symbolic analysis K_mm's factor shares where the patterns
+    are the same (:func:`freefree.factor.factorize`)."""
     if symmetric is None:
         symmetric = K.asymmetry() <= 1e-10
     rhs = np.asarray(K.mr, dtype=float)
     try:
-        f = factorize(K.mm, symmetric=symmetric, backend=backend, reuse=ordering)
+        f = factorize(K.mm, symmetric=symmetric, backend=backend, reuse=ordering, share=share)
         phi = -np.asarray(f.solve(rhs)).reshape(rhs.shape)
         last = np.inf
         for _ in range(refinement_steps):        # iterative refinement on the same factor

@@ -117,18 +117,28 @@ def _mkl_pardiso():
     return _MKL["fn"]
 
 
+# factors of one sparsity pattern a PARDISO handle may hold at once (its maxfct): the shifted m-block and K_mm
+PARDISO_FACTORS = 2
+
+
 class PardisoFactor:
     """PARDISO LDL' (mtype -2, real symmetric indefinite; 6, complex symmetric) or LU (11 real, 13 complex)
     of a sparse matrix.
 
     The CSR arrays are converted once; each solve is one pass over the factor (phase 33), unlike
     pypardiso's own wrapper, which re-checks and re-converts the matrix on every solve.
+
+    ``share``: a real symmetric factor whose matrix has exactly this one's pattern (K_mm and K_mm - sigma
+    M_mm where the mass's pattern lies within the stiffness's): this one becomes the second numeric factor
+    of its handle (mnum 2), on its symbolic analysis (ordering and symbolic factorization, phase 11, which
+    at 20k DOF takes as long as the numeric factorization even with the ordering given). It keeps ``share``
+    alive; ``symbolic_shared`` says whether it could.
     """
 
     backend = "pardiso"
 
     def __init__(self, A: sp.spmatrix, symmetric: bool, allow_perturbed: bool = False,
-                 reuse: FillOrdering | None = None):
+                 reuse: FillOrdering | None = None, share: "PardisoFactor | None" = None):
         self._fn = _mkl_pardiso()
         self.dtype = np.complex128 if np.iscomplexobj(A.data if sp.issparse(A) else A) else np.float64
         A = sp.csr_matrix(A, dtype=self.dtype)
@@ -146,6 +156,13 @@ class PardisoFactor:
         self._data = np.ascontiguousarray(A.data)
         self._ia = (A.indptr + 1).astype(np.int32)
         self._ja = (A.indices + 1).astype(np.int32)
+        self._mnum, self._owner, self._sibling = 1, None, None
+        placed = None if share is None else share._values_on_pattern(self)
+        self.symbolic_shared = placed is not None
+        if self.symbolic_shared:
+            self._data, self._ia, self._ja = placed, share._ia, share._ja
+            self._factorize_on(share, allow_perturbed)
+            return
         self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
         self._iparm[0] = 1      # supply iparm
@@ -173,12 +190,46 @@ class PardisoFactor:
         # peak memory of the factorization in KB: max(iparm(15), iparm(16) + iparm(17))
         check_memory(1024 * max(int(self._iparm[14]), int(self._iparm[15]) + int(self._iparm[16])),
                      f"the PARDISO factor of a {self.n} x {self.n} sparse matrix")
-        self._call(22, dummy)
+        self._numeric(allow_perturbed)
+
+    def _numeric(self, allow_perturbed: bool) -> None:
+        """Phase 22, the numeric factorization, and what it reports (inertia, perturbed pivots, fill)."""
+        self._call(22, np.zeros((self.n, 1), dtype=self.dtype))
         self.n_negative = int(self._iparm[22]) if self.mtype == -2 else None
         self.n_perturbed = int(self._iparm[13])
         self.factor_nnz = int(self._iparm[17])
         if self.n_perturbed and not allow_perturbed:
             raise SolverError(f"PARDISO perturbed {self.n_perturbed} pivots: the matrix is singular or nearly so")
+
+    def _values_on_pattern(self, other: "PardisoFactor") -> np.ndarray | None:
+        """``other``'s values (not yet factorized) placed on this factor's pattern, explicit zeros where it has
+        no entry, when it can be this handle's second numeric factor: real symmetric, its pattern within
+        this one's (which fills no more), and the second slot free; else None."""
+        free = self._mnum == 1 and (self._sibling is None or self._sibling() is None)
+        if not (free and self.mtype == -2 and other.mtype == -2 and other.n == self.n):
+            return None
+        if np.array_equal(other._ia, self._ia) and np.array_equal(other._ja, self._ja):
+            return other._data
+        keys = _entry_keys(self._ia, self._ja, self.n)        # row-major: sorted, as the CSR is
+        wanted = _entry_keys(other._ia, other._ja, self.n)
+        pos = np.searchsorted(keys, wanted)
+        if np.any(pos >= keys.size) or np.any(keys[np.minimum(pos, keys.size - 1)] != wanted):
+            return None
+        data = np.zeros(keys.size, dtype=self.dtype)
+        data[pos] = other._data
+        return data
+
+    def _factorize_on(self, owner: "PardisoFactor", allow_perturbed: bool) -> None:
+        """The numeric factorization as ``owner``'s second factor (mnum 2), on its symbolic analysis."""
+        self._pt, self._perm, self._iparm = owner._pt, owner._perm, owner._iparm.copy()
+        self._mnum, self._owner = 2, owner
+        owner._sibling = weakref.ref(self)
+        self.ordering_reused = True
+        self.fill_ordering = owner.fill_ordering
+        check_memory(1024 * (int(self._iparm[15]) + int(self._iparm[16])),
+                     f"a second PARDISO factor of a {self.n} x {self.n} sparse matrix")
+        weakref.finalize(self, PardisoFactor._release, self._fn, self._pt, self.mtype, 0, 2, owner)
+        self._numeric(allow_perturbed)
 
     def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
         b = np.asfortranarray(b, dtype=self.dtype)
@@ -186,8 +237,8 @@ class PardisoFactor:
         err = ctypes.c_int32(0)
         i32 = ctypes.c_int32
         nrhs = 1 if b.ndim == 1 else b.shape[1]
-        self._fn(self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), ctypes.byref(i32(1)),
-                 ctypes.byref(i32(1)), ctypes.byref(i32(self.mtype)), ctypes.byref(i32(phase)),
+        self._fn(self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), ctypes.byref(i32(PARDISO_FACTORS)),
+                 ctypes.byref(i32(self._mnum)), ctypes.byref(i32(self.mtype)), ctypes.byref(i32(phase)),
                  ctypes.byref(i32(self.n)), self._data.ctypes.data,
                  self._ia.ctypes.data_as(ctypes.POINTER(i32)), self._ja.ctypes.data_as(ctypes.POINTER(i32)),
                  self._perm.ctypes.data_as(ctypes.POINTER(i32)), ctypes.byref(i32(nrhs)),
@@ -209,17 +260,26 @@ class PardisoFactor:
             self._iparm[11] = 0
 
     @staticmethod
-    def _release(fn, pt, mtype):
+    def _release(fn, pt, mtype, phase: int = -1, mnum: int = 1, owner=None):
+        """Free the handle's memory (phase -1, every factor) or one numeric factor (phase 0, ``mnum``);
+        ``owner`` is only held, so that a second factor's handle outlives it."""
         err = ctypes.c_int32(0)
         i32 = ctypes.c_int32
         dummy = np.zeros(1)
         idx = np.ones(2, dtype=np.int32)
-        fn(pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), ctypes.byref(i32(1)), ctypes.byref(i32(1)),
-           ctypes.byref(i32(mtype)), ctypes.byref(i32(-1)), ctypes.byref(i32(1)), dummy.ctypes.data,
+        fn(pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), ctypes.byref(i32(PARDISO_FACTORS)),
+           ctypes.byref(i32(mnum)), ctypes.byref(i32(mtype)), ctypes.byref(i32(phase)), ctypes.byref(i32(1)),
+           dummy.ctypes.data,
            idx.ctypes.data_as(ctypes.POINTER(i32)), idx.ctypes.data_as(ctypes.POINTER(i32)),
            idx.ctypes.data_as(ctypes.POINTER(i32)), ctypes.byref(i32(1)),
            np.zeros(64, dtype=np.int32).ctypes.data_as(ctypes.POINTER(i32)), ctypes.byref(i32(0)),
            dummy.ctypes.data, dummy.ctypes.data, ctypes.byref(err))
+
+
+def _entry_keys(ia: np.ndarray, ja: np.ndarray, n: int) -> np.ndarray:
+    """row * n + column of each entry of a 1-based CSR pattern (int64, increasing for sorted rows)."""
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(ia))
+    return rows * n + (ja.astype(np.int64) - 1)
 
 
 def nested_dissection(A: sp.spmatrix) -> np.ndarray | None:
@@ -366,11 +426,14 @@ def choose_backend(requested="auto"):
     return requested
 
 
-def factorize(A, *, symmetric: bool, backend="auto", reuse: FillOrdering | None = None) -> Factor:
+def factorize(A, *, symmetric: bool, backend="auto", reuse: FillOrdering | None = None,
+              share: Factor | None = None) -> Factor:
     """Factorize A once; ``solve`` then costs one pass over the factor per right-hand-side block.
     ``backend``: a name (:func:`choose_backend`) or a callable ``(A, symmetric) -> Factor`` (the benchmarks'
     other candidates). ``reuse``: the fill ordering of an earlier factorization (``factor.fill_ordering``),
-    taken when it covers A's pattern (:class:`FillOrdering`), computed anew otherwise."""
+    taken when it covers A's pattern (:class:`FillOrdering`), computed anew otherwise. ``share``: a live
+    PARDISO factor of a matrix of A's exact pattern, whose symbolic analysis A's factor then shares
+    (:class:`PardisoFactor`)."""
     if callable(backend):
         return backend(A, symmetric)
     if not sp.issparse(A):
@@ -379,5 +442,5 @@ def factorize(A, *, symmetric: bool, backend="auto", reuse: FillOrdering | None 
     if name == "dense":
         return DenseFactor(A.toarray(), symmetric)
     if name == "pardiso":
-        return PardisoFactor(A, symmetric, reuse=reuse)
+        return PardisoFactor(A, symmetric, reuse=reuse, share=share if isinstance(share, PardisoFactor) else None)
     return SuperLUFactor(A, symmetric, reuse=reuse)
