@@ -248,18 +248,19 @@ def shell_launcher(*, g_load: float = G_LOAD, g0: float = G0, fluid_mesh: int = 
     # tanks: K^g_dead with the force the beam node at the tank's top puts into its top ring (the stick's N just
     # below that station: what comes down from above plus the weight of that node's mass), spiders to the beam
     # nodes at its ends
-    prestress, tank_parts = {}, []
+    prestress, by_tank = {}, {}               # by_tank: name -> the tank's shell and its two spiders
     for k, mesh in meshes.items():
         zb, zt = mesh.tank.z_bottom, mesh.tank.z_bottom + mesh.tank.height
         pre = closed_tank_prestress(mesh, a, top_force=stick.at(zt - 1e-6), model=models[k])
         prestress[k] = pre
         m = pre.model
-        tank_parts.append(Substructure(name=f"{k} tank", K=m.stiffness, M=m.mass, dofs=m.dofs,
-                                       extra={"dead": m.geometric_stiffness["dead"],
-                                              "follower": m.geometric_stiffness["follower"],
-                                              "follower_correction": m.follower_correction}))
-        tank_parts += spider(node_of[zb], (0.0, 0.0, zb), mesh, mesh.bottom_ring, f"{k} bottom spider")
-        tank_parts += spider(node_of[zt], (0.0, 0.0, zt), mesh, mesh.top_ring, f"{k} top spider")
+        by_tank[k] = [Substructure(name=f"{k} tank", K=m.stiffness, M=m.mass, dofs=m.dofs,
+                                   extra={"dead": m.geometric_stiffness["dead"],
+                                          "follower": m.geometric_stiffness["follower"],
+                                          "follower_correction": m.follower_correction}),
+                      *spider(node_of[zb], (0.0, 0.0, zb), mesh, mesh.bottom_ring, f"{k} bottom spider"),
+                      *spider(node_of[zt], (0.0, 0.0, zt), mesh, mesh.top_ring, f"{k} top spider")]
+    tank_parts = [p for parts in by_tank.values() for p in parts]
 
     axial = {"core": stick}
     booster_list, names = booster_parts(bl, node_of)
@@ -283,7 +284,7 @@ def shell_launcher(*, g_load: float = G_LOAD, g0: float = G0, fluid_mesh: int = 
     cg = np.array([0.0, 0.0, moment / sum(masses.values())])
     thrust = {"core": (CORE_THRUST, 0.0), **{f"booster {s}x": (bl.thrust, 0.0) for s in "+-"}}
     info = {"booster_thrust": bl.thrust, "booster_net_force": bl.on_core, "vehicle_parts": vehicle_parts,
-            "beam_parts": beam_parts + booster_list + ring_arms, "tank_top_forces":
+            "beam_parts": beam_parts + booster_list + ring_arms, "tank_parts": by_tank, "tank_top_forces":
             {k: p.info["top_force"] for k, p in prestress.items()}}
     return ShellLauncher(merged.to_model(), merged, dry, erd, payload, meshes, prestress, liquids, axial, a, thrust,
                          masses, cg, tuple(tops), info)
