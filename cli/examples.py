@@ -160,6 +160,36 @@ def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float
     drawings = L.drawings()
     subs = [_substructure_files(folder / "shell_vehicle", vehicle, drawings["vehicle"]),
             _substructure_files(folder / "shell_payload", payload, drawings["payload"])]
+    return _write_shell_specs(folder, "shell_launcher", "shell launcher", L, subs)
+
+
+def write_shell_campaign_job(folder: Path, fluid_mesh: int = 2) -> dict[str, Path]:
+    """Write the shell-tank launcher's campaign form (:mod:`freefree.builders.shell_campaign`): the vehicle as
+    three parts, "LH2 tank" and "LOX tank" (each tank's shell, spiders and liquid) and "core" (beams, boosters,
+    ring arms), each reduced in the job on the grids it shares with the others (the core also on the c-set
+    grids, the booster tops and the payload ring; the tanks' modes below 80 Hz, the core's below 200 Hz:
+    :data:`freefree.builders.shell_campaign.PART_REDUCTION`), and "payload" as in
+    :func:`write_shell_launcher_job` (the same files: the same reduction). The analyses are that function's two:
+    ``shell_campaign_prestress.json`` (the four prestress cases) and ``shell_campaign_control.json`` (control
+    vs no control). Four parts to reduce: the service sends one chunk task per part, the costliest first, and
+    any later job of the owner with the same parts (the other spec, or the same again) reuses all four
+    reductions. Returns the spec paths."""
+    from freefree.builders.shell_campaign import campaign_inputs, part_drawings
+    from freefree.builders.shell_launcher import shell_launcher
+    folder.mkdir(parents=True, exist_ok=True)
+    L = shell_launcher(fluid_mesh=fluid_mesh)
+    drawings = part_drawings(L)
+    subs = [_substructure_files(folder / ("shell_payload" if sub.name == "payload" else
+                                          "campaign_" + sub.name.lower().replace(" ", "_")), sub, drawings[sub.name])
+            for sub in campaign_inputs(L)]
+    return _write_shell_specs(folder, "shell_campaign", "shell launcher campaign", L, subs)
+
+
+def _write_shell_specs(folder: Path, stem: str, title: str, L, subs: list[dict]) -> dict[str, Path]:
+    """Write the shell launcher's two analyses on the substructure entries ``subs`` as ``<stem>_prestress.json``
+    (the four prestress cases, controlled, 30-54 Hz) and ``<stem>_control.json`` (all prestress without and
+    with control, 1-54 Hz), both under the booster-oscillation load with the payload's interface force Fx;
+    their paths by kind."""
     erd = {"point": [float(v) for v in L.erd.point], "components": list(L.erd.components),
            "cset": [list(map(int, d)) for d in L.erd.cset]}
     frf_block = {"damping": {"viscous": True}, "method": "modal", "residual_vectors": True,
@@ -168,15 +198,15 @@ def write_shell_launcher_job(folder: Path, fluid_mesh: int = 2, cutoff_hz: float
                               "interface_force": {"substructure": "payload", "component": 1}}]}
     base = {"substructures": subs, "erd": erd, "control": {"enabled": True, "method": "force"},
             "eigen": {"n_modes": 180, "method": "dense"}}
-    prestress = dict(base, name="shell launcher, 4.5 g, booster oscillation, prestress cases",
+    prestress = dict(base, name=f"{title}, 4.5 g, booster oscillation, prestress cases",
                      cases=[{"name": n, "prestress": p, "control": c} for n, p, c in SHELL_PRESTRESS_CASES],
                      frf=dict(frf_block, frequencies={"start": 30.0, "stop": 54.0, "count": 97, "clustered": True,
                                                    "points_per_mode": 3}))
-    control = dict(base, name="shell launcher, 4.5 g, booster oscillation, control vs no control",
+    control = dict(base, name=f"{title}, 4.5 g, booster oscillation, control vs no control",
                    cases=[{"name": n, "prestress": p, "control": c} for n, p, c in SHELL_CONTROL_CASES],
                    frf=dict(frf_block, frequencies={"start": 1.0, "stop": 54.0, "count": 160, "clustered": True,
                                                  "points_per_mode": 3}))
-    paths = {"prestress": folder / "shell_launcher_prestress.json", "control": folder / "shell_launcher_control.json"}
+    paths = {"prestress": folder / f"{stem}_prestress.json", "control": folder / f"{stem}_control.json"}
     for key, spec in (("prestress", prestress), ("control", control)):
         paths[key].write_text(json.dumps(spec, indent=1) + "\n")
     return paths
@@ -218,5 +248,6 @@ def write_box_tank_job(folder: Path, n: int = 6, walls: str = "flexible", shape_
     return path
 
 
-__all__ = ["write_launcher_job", "both_reduced", "write_shell_launcher_job", "write_box_tank_job",
+__all__ = ["write_launcher_job", "both_reduced", "write_shell_launcher_job", "write_shell_campaign_job",
+           "write_box_tank_job",
            "booster_oscillation", "LAUNCHER_CASES", "BOX_TANK_CASES"]

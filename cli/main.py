@@ -131,6 +131,9 @@ def cmd_example(args) -> int:
     elif args.name == "shell_launcher":
         from cli.examples import write_shell_launcher_job
         paths = write_shell_launcher_job(folder, fluid_mesh=args.mesh or 2)
+    elif args.name == "shell_campaign":
+        from cli.examples import write_shell_campaign_job
+        paths = write_shell_campaign_job(folder, fluid_mesh=args.mesh or 2)
     elif args.name == "box_tank":
         from cli.examples import write_box_tank_job
         paths = {"analysis": write_box_tank_job(folder, n=args.mesh or 6)}
@@ -212,10 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
                      "(default: the result file's folder, else the spec's)")
     run.set_defaults(func=cmd_run)
     ex = sub.add_parser("example", help="write an example's inputs and job specs into a folder")
-    ex.add_argument("name", choices=["launcher", "shell_launcher", "beam", "box_tank"])
+    ex.add_argument("name", choices=["launcher", "shell_launcher", "shell_campaign", "beam", "box_tank"])
     ex.add_argument("folder")
-    ex.add_argument("--mesh", type=int, default=None, help="launcher: liquid mesh density (default 3); shell_launcher: "
-                    "the liquids' radial elements (default 2; the tank walls follow); box_tank: "
+    ex.add_argument("--mesh", type=int, default=None, help="launcher: liquid mesh density (default 3); shell_launcher, "
+                    "shell_campaign: the liquids' radial elements (default 2; the tank walls follow); box_tank: "
                     "elements across the tank (default 6)")
     ex.set_defaults(func=cmd_example)
     nas = sub.add_parser("nastran-cb", help="convert a Nastran EXTSEOUT CB model (OP4 + .asm/.pch) to freefree "

@@ -25,13 +25,14 @@ interface), as :meth:`freefree.builders.shell_launcher.ShellLauncher.vehicle_red
 Kept modes (:data:`PART_REDUCTION`)
 -----------------------------------
 Each part keeps its fixed-interface modes below its cutoff: the tanks below 80 Hz (as the one-vehicle job), the
-core below 200 Hz. The core's beams and boosters are the load path from the booster tops to the payload: kept to
-80 Hz only (16 modes), the system's modes below 50 Hz are off the unreduced model's by up to 1.8 % (the main
-lateral resonance of the payload's force by 1.2 %); to 200 Hz (44 modes, still the cheapest reduction) by at
-most 0.84 % and 0.02 % (the one-vehicle job: 1.5 % and 0.06 %). The Lanczos run asks for ``n_modes`` modes at
-once and keeps those below the cutoff: ``n_modes`` must exceed the part's count below the cutoff (else the
-count, not the cutoff, truncates it; a test checks the default mesh), and not by much (the run's cost grows
-with it). At the default mesh (fluid_mesh 2) the counts are 89 (LH2 tank), 68 (LOX tank) and 44 (core).
+core below 200 Hz. The core's beams and boosters are the load path from the booster tops to the payload: kept to 80
+Hz only (16 modes), the system's modes below 50 Hz are off the unreduced model's by up to 1.8 % (the main lateral
+resonance of the payload's force by 1.2 %); to 200 Hz (44 modes, still the cheapest reduction) by at most 0.84 %
+and 0.02 % (case K; the one-vehicle job: 1.5 % and 0.06 %); with all prestress both are 1.45 % off at one tank mode
+(35.2 Hz), whose tank keeps its modes below 80 Hz in both. The Lanczos run asks for ``n_modes`` modes at once and
+keeps those below the cutoff: ``n_modes`` must exceed the part's count below the cutoff (else the count, not the
+cutoff, truncates it; a test checks the default mesh), and not by much (the run's cost grows with it). At the
+default mesh (fluid_mesh 2) the counts are 89 (LH2 tank), 68 (LOX tank) and 44 (core).
 
 Damping: each part's kept modes are damped by the table at their own fixed-interface frequencies and its
 constraint modes not at all (:func:`freefree.substructures.reduced_cb`), so with the parts' viscous damping the
