@@ -28,15 +28,33 @@ def _settings(data_dir: Optional[str]):
 
 
 # -- worker -----------------------------------------------------------------------------------------
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def limit_threads(threads: int) -> None:
+    """Let this process and the pool processes it forks use ``threads`` BLAS, MKL and OpenMP threads each: the
+    environment for the libraries that load later (a pool process loads scipy's BLAS and MKL with its first
+    task, and reads it then), threadpoolctl for those loaded already (numpy's BLAS; a fork keeps the limit).
+    Without it every pool process runs as many threads as the host has cores, and two busy ones on a host
+    wait on each other's threads (measured on 2 cores: the shell campaign's analysis 2 s on one thread, 12 s
+    on two beside one other busy process)."""
+    from threadpoolctl import threadpool_limits
+    for var in THREAD_VARIABLES:
+        os.environ[var] = str(int(threads))
+    threadpool_limits(limits=int(threads))
+
+
 def worker(data_dir: Optional[str], concurrency: int = 1, pool: str = "prefork", loglevel: str = "info") -> int:
     from worker.celery_app import make_celery
     settings = _settings(data_dir)
     _watch_parent()
+    threads = settings.threads_per_process(concurrency)
+    limit_threads(threads)
     app = make_celery(settings)
     where = "embedded filesystem broker under " + str(settings.data_path) if settings.embedded \
         else "broker " + _redact(settings.broker_url)
-    print(f"freefree worker: queue {settings.queue!r}, {where}, data directory {settings.data_path}",
-          flush=True)
+    print(f"freefree worker: queue {settings.queue!r}, {where}, data directory {settings.data_path}, "
+          f"{threads} BLAS thread{'s' if threads > 1 else ''} per pool process", flush=True)
     app.worker_main(["worker", f"--loglevel={loglevel}", f"--concurrency={concurrency}", f"--pool={pool}",
                      "-Q", settings.queue, "--without-gossip", "--without-mingle", "--without-heartbeat",
                      "-n", f"freefree-{os.getpid()}@%h"])
