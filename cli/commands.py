@@ -35,9 +35,9 @@ def limit_threads(threads: int) -> None:
     """Let this process and the pool processes it forks use ``threads`` BLAS, MKL and OpenMP threads each: the
     environment for the libraries that load later (a pool process loads scipy's BLAS and MKL with its first
     task, and reads it then), threadpoolctl for those loaded already (numpy's BLAS; a fork keeps the limit).
-    Without it every pool process runs as many threads as the host has cores, and two busy ones on a host
-    wait on each other's threads (measured on 2 cores: the shell campaign's analysis 2 s on one thread, 12 s
-    on two beside one other busy process)."""
+    Unlimited, every pool process runs as many threads as the host has cores: slower on one thread's work
+    (measured on 2 cores, the shell campaign's analysis alone: 1.5 s on one thread, 2.2 s on two) and far slower
+    beside another busy process (12 s), as two workers on one host are."""
     from threadpoolctl import threadpool_limits
     for var in THREAD_VARIABLES:
         os.environ[var] = str(int(threads))
@@ -48,7 +48,7 @@ def worker(data_dir: Optional[str], concurrency: int = 1, pool: str = "prefork",
     from worker.celery_app import make_celery
     settings = _settings(data_dir)
     _watch_parent()
-    threads = settings.threads_per_process(concurrency)
+    threads = settings.worker_threads
     limit_threads(threads)
     app = make_celery(settings)
     where = "embedded filesystem broker under " + str(settings.data_path) if settings.embedded \

@@ -6,7 +6,6 @@ No web or Celery imports here: the Celery worker, the API and the CLI read the s
 from __future__ import annotations
 
 import hashlib
-import os
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal, Optional
@@ -88,24 +87,15 @@ class Settings(BaseSettings):
     webhook_backoff_seconds: float = Field(5.0, gt=0, description="the wait after a webhook's first failed "
                                            "delivery; doubled after each further one (at most 10 minutes)")
     webhook_timeout_seconds: float = Field(10.0, gt=0, description="connect and read timeout of one delivery")
-    worker_threads: Optional[int] = Field(None, ge=1, description="BLAS, MKL and OpenMP threads of each worker "
-                                          "pool process (unset: the host's cores over the worker's concurrency, "
-                                          "at least 1; with several workers on one host, give the cores over all "
-                                          "their pool processes)")
+    worker_threads: int = Field(1, ge=1, description="BLAS, MKL and OpenMP threads of each worker pool process "
+                                "(scale out by pool processes and workers, one per core; more threads pay only for "
+                                "a large model on an otherwise idle host)")
 
     @property
     def sweep_interval(self) -> float:
         return self.sweep_seconds or min(30.0, self.stale_after_seconds / 4)
 
     # -- derived -------------------------------------------------------------------------------
-    def threads_per_process(self, concurrency: int) -> int:
-        """The BLAS/MKL/OpenMP threads each of a worker's ``concurrency`` pool processes may use: ``worker_threads``,
-        else the cores this process may run on shared among them (at least 1 each)."""
-        if self.worker_threads:
-            return self.worker_threads
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        return max(1, cores // max(1, int(concurrency)))
-
     @property
     def embedded(self) -> bool:
         return not self.broker_url

@@ -1,7 +1,7 @@
-"""A worker's BLAS, MKL and OpenMP threads: ``FREEFREE_WORKER_THREADS`` or the host's cores over the worker's
-concurrency, and a pool process (forked after the limit, as Celery's prefork pool does) runs every numerics
-library it loads on that many threads, those loaded before the fork (numpy's BLAS) and after it (scipy's BLAS,
-MKL for PARDISO, OpenMP) alike."""
+"""A worker's BLAS, MKL and OpenMP threads: ``FREEFREE_WORKER_THREADS`` (1 unless given), and a pool process
+(forked after the limit, as Celery's prefork pool does) runs every numerics library it loads on that many
+threads, those loaded before the fork (numpy's BLAS) and after it (scipy's BLAS, MKL for PARDISO, OpenMP)
+alike."""
 import json
 import os
 import subprocess
@@ -36,13 +36,11 @@ p.join()
 """
 
 
-def test_the_threads_of_a_pool_process():
-    s = Settings(worker_threads=3)
-    assert s.threads_per_process(1) == s.threads_per_process(8) == 3
-    cores = len(os.sched_getaffinity(0))
-    assert Settings().threads_per_process(1) == cores
-    assert Settings().threads_per_process(cores * 2) == 1
-    assert Settings().threads_per_process(2) == max(1, cores // 2)
+def test_one_thread_per_pool_process_unless_given(monkeypatch):
+    monkeypatch.delenv("FREEFREE_WORKER_THREADS", raising=False)
+    assert Settings().worker_threads == 1
+    monkeypatch.setenv("FREEFREE_WORKER_THREADS", "4")
+    assert Settings().worker_threads == 4
 
 
 @pytest.mark.parametrize("threads", [1, 2])
