@@ -1,18 +1,24 @@
-"""Benchmark: the launcher's substructures job on real workers: parts reduced side by side on 1 and 2
-workers, and a second job that reuses every reduction. Prints a markdown table.
+"""Benchmark: a substructures job on real workers: its parts reduced side by side on 1 and 2 workers, and a
+second job that reuses every reduction. Prints a markdown table.
 
-    python -m benchmarks.substructure_jobs [--redis redis://127.0.0.1:6379/7] [--mesh 3] [--repeat 3]
+    python -m benchmarks.substructure_jobs [--example launcher|shell_campaign] [--redis redis://127.0.0.1:6379/7]
+                                           [--mesh N] [--repeat 3] [--threads N]
 
-The job is ``launcher_reduced.json`` of ``freefree example launcher`` (both parts, the vehicle and the payload,
-reduced in the job: two chunk tasks, then the assembling task runs the analysis: 4 cases, 120 modes, a 400-point
-modal FRF). Starts its own processes on one fresh data directory and a Redis broker: for each row a queue with
-its ``freefree serve`` and its workers (one, then two ``freefree worker --concurrency 1``), all warmed up and
-kept running, the rows' jobs alternating so that both see the same machine. Every measured pair of jobs runs
-under a principal of its own, so nothing is kept for its first job, and its second job finds what the first
-kept. A job's time is its record's created_at to finished_at (queueing, the chunk messages, the join, the
-result written). Baseline: 1 worker, measured in the same run. Also measured in this process: each part's
-reduction and the analysis alone, where the time goes; and the load average when the jobs started (another
-process's load slows every row).
+``--example launcher`` (the default): ``launcher_reduced.json`` of ``freefree example launcher`` (both parts, the
+vehicle and the payload, reduced in the job: two chunk tasks, then the assembling task runs the analysis: 4 cases,
+120 modes, a 400-point modal FRF). ``--example shell_campaign``: ``shell_campaign_prestress.json`` of ``freefree
+example shell_campaign`` (the shell launcher's vehicle as three parts, LH2 tank, LOX tank and core, plus the
+payload, all reduced in the job: four chunk tasks, the costliest first, then the analysis: the four prestress
+cases, 180 modes, a 97-point modal FRF with the parts' viscous damping). Starts its own processes on one fresh
+data directory and a Redis broker: for each row a queue with its ``freefree serve`` and its workers (one, then two
+``freefree worker --concurrency 1``), all warmed up and kept running, the rows' jobs alternating so that both see
+the same machine (``--threads``: the BLAS threads of each worker pool process, ``FREEFREE_WORKER_THREADS``,
+default 1 as the worker's). Every measured pair of jobs runs under a principal of its own, so nothing is kept for
+its first job, and its second job (the same spec again) finds what the first kept. A job's time is its record's
+created_at to finished_at (queueing, the chunk messages, the join, the result written). Baseline: 1 worker,
+measured in the same run. Also measured in this process (on the workers' threads): each part's reduction and the
+analysis alone, where the time goes; and the load average when the jobs started (another process's load slows
+every row).
 """
 from __future__ import annotations
 
@@ -35,9 +41,16 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from benchmarks.service_latency import Procs, free_port  # noqa: E402
-from cli.examples import write_launcher_job  # noqa: E402
+from cli.examples import write_launcher_job, write_shell_campaign_job  # noqa: E402
 from freefree_client import Client  # noqa: E402
 from schemas.spec import parse_spec  # noqa: E402
+
+# example -> (writes its spec into a folder for a fluid mesh, the default mesh, what the table names it by)
+EXAMPLES = {"launcher": (lambda folder, mesh: write_launcher_job(folder, fluid_mesh=mesh)["reduced"], 3,
+                         "launcher_reduced.json"),
+            "shell_campaign": (lambda folder, mesh: write_shell_campaign_job(folder, fluid_mesh=mesh)["prestress"], 2,
+                               "shell_campaign_prestress.json")}
+SECOND = "second job (reuses every part)"
 
 
 def _seconds(rec: dict) -> float:
@@ -64,19 +77,28 @@ def curves(result: dict) -> np.ndarray:
     return np.concatenate([np.asarray(v, dtype=float) for v in out])
 
 
-def in_process(spec_path: Path) -> dict[str, float]:
-    """Seconds of each part's reduction and of the analysis with both reductions given (this process)."""
+def parts_reduced(spec_path: Path) -> list[str]:
+    """The names of the spec's parts reduced in the job, in the order of its chunks."""
+    from jobs.translate import parts_reduced_in_job
+    return list(parts_reduced_in_job(parse_spec(json.loads(spec_path.read_text()))))
+
+
+def in_process(spec_path: Path, threads: int) -> dict[str, float]:
+    """Seconds of each part's reduction and of the analysis with every reduction given (this process, on
+    ``threads`` BLAS threads)."""
+    from threadpoolctl import threadpool_limits
     from jobs.inputs import local_resolver
     from jobs.runners import reduce_job_part, run_job
     spec, resolve = parse_spec(json.loads(spec_path.read_text())), local_resolver(spec_path.parent)
     out, parts = {}, {}
-    for name in ("vehicle", "payload"):
+    with threadpool_limits(limits=threads):
+        for name in parts_reduced(spec_path):
+            t0 = time.perf_counter()
+            parts[name] = reduce_job_part(spec, resolve, name)
+            out[f"reduce {name}"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        parts[name] = reduce_job_part(spec, resolve, name)
-        out[f"reduce {name}"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    run_job(spec, resolve, reduce=lambda sub, key, fresh: (parts[sub.name], True))
-    out["analysis (reductions given)"] = time.perf_counter() - t0
+        run_job(spec, resolve, reduce=lambda sub, key, fresh: (parts[sub.name], True))
+        out["analysis (reductions given)"] = time.perf_counter() - t0
     return out
 
 
@@ -95,12 +117,19 @@ def _ready(url: str, limit: float = 60) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--example", choices=sorted(EXAMPLES), default="launcher")
     ap.add_argument("--redis", default="redis://127.0.0.1:6379/7")
-    ap.add_argument("--mesh", type=int, default=3, help="the launcher's fluid mesh (freefree example --mesh)")
+    ap.add_argument("--mesh", type=int, default=None, help="the example's fluid mesh (freefree example --mesh; "
+                    "default: the example's)")
     ap.add_argument("--repeat", type=int, default=3, help="jobs per row (the median is printed)")
+    ap.add_argument("--threads", type=int, default=1, help="BLAS threads of each worker pool process "
+                    "(FREEFREE_WORKER_THREADS; default %(default)s)")
     args = ap.parse_args()
+    write, default_mesh, label = EXAMPLES[args.example]
+    mesh = args.mesh or default_mesh
     root = Path(tempfile.mkdtemp(prefix="freefree-subjobs-"))
-    spec_path = write_launcher_job(root / "launcher", fluid_mesh=args.mesh)["reduced"]
+    spec_path = write(root / args.example, mesh)
+    parts = parts_reduced(spec_path)
     principals = [f"p{i}" for i in range(2 * args.repeat + 4)]
     base_env = {**{k: v for k, v in os.environ.items() if not k.startswith("FREEFREE_")},
                 "PYTHONPATH": str(REPO), "FREEFREE_BROKER_URL": args.redis,
@@ -112,10 +141,11 @@ def main() -> int:
     load: list[float] = []
     try:
         # one queue per row, each with its own API process and its workers (freefree worker --concurrency 1,
-        # as the README advises), all warm and all on one data directory; the rows' jobs alternate, so both
-        # see the same machine
+        # FREEFREE_WORKER_THREADS each), all warm and all on one data directory; the rows' jobs alternate, so
+        # both see the same machine
         for workers in (1, 2):
-            env = {**base_env, "FREEFREE_QUEUE": f"freefree-bench-{workers}-{uuid.uuid4().hex[:8]}"}
+            env = {**base_env, "FREEFREE_QUEUE": f"freefree-bench-{workers}-{uuid.uuid4().hex[:8]}",
+                   "FREEFREE_WORKER_THREADS": str(args.threads)}
             procs, port = Procs(root, env), free_port()
             started.append(procs)
             procs.start(f"serve{workers}", "serve", "--port", str(port), "--data-dir", str(root / "data"))
@@ -133,27 +163,28 @@ def main() -> int:
                 key = next(keys)
                 load.append(os.getloadavg()[0])
                 rec, first = submit_and_wait(url, spec_path, key)
-                assert not any(first["substructures"][p]["reused"] for p in ("vehicle", "payload"))
+                assert not any(first["substructures"][p]["reused"] for p in parts)
                 rows.setdefault((workers, "first job"), []).append(_seconds(rec))
                 rec, again = submit_and_wait(url, spec_path, key)
-                assert all(again["substructures"][p]["reused"] for p in ("vehicle", "payload"))
-                rows.setdefault((workers, "second job (reuses both)"), []).append(_seconds(rec))
+                assert all(again["substructures"][p]["reused"] for p in parts)
+                rows.setdefault((workers, SECOND), []).append(_seconds(rec))
                 results.setdefault(workers, first)
                 results.setdefault(-workers, again)
     finally:
         for procs in started:
             procs.stop_all()
-    local = in_process(spec_path)
+    local = in_process(spec_path, args.threads)
     base = statistics.median(rows[(1, "first job")])
-    print(f"launcher_reduced.json (fluid mesh {args.mesh}), median of {args.repeat} jobs per row, the rows' jobs "
-          f"alternating; load average at the jobs' start {min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores\n")
+    print(f"{label} (fluid mesh {mesh}; {len(parts)} parts reduced in the job: {', '.join(parts)}), median of "
+          f"{args.repeat} jobs per row, the rows' jobs alternating, {args.threads} BLAS thread(s) per worker pool "
+          f"process; load average at the jobs' start {min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores\n")
     print("| workers | job | seconds | vs 1 worker, first job |")
     print("|---|---|---|---|")
     for (workers, what), secs in sorted(rows.items()):
         med = statistics.median(secs)
         print(f"| {workers} | {what} | {med:.2f} | {med / base:.2f}x |")
     for workers in (1, 2):
-        ratio = statistics.median(rows[(workers, "second job (reuses both)")]) / statistics.median(
+        ratio = statistics.median(rows[(workers, SECOND)]) / statistics.median(
             rows[(workers, "first job")])
         print(f"\nsecond job / first job, {workers} worker{'s' if workers > 1 else ''}: {ratio:.2f}x", end="")
     print()
