@@ -31,8 +31,11 @@ resonance of the payload's force by 1.2 %); to 200 Hz (44 modes, still the cheap
 and 0.02 % (case K; the one-vehicle job: 1.5 % and 0.06 %); with all prestress both are 1.45 % off at one tank mode
 (35.2 Hz), whose tank keeps its modes below 80 Hz in both. The Lanczos run asks for ``n_modes`` modes at once and
 keeps those below the cutoff: ``n_modes`` must exceed the part's count below the cutoff (else the count, not the
-cutoff, truncates it; a test checks the default mesh), and not by much (the run's cost grows with it). At the
-default mesh (fluid_mesh 2) the counts are 89 (LH2 tank), 68 (LOX tank) and 44 (core).
+cutoff, truncates it; a test checks the default mesh), and not by much (the run's cost grows with it). A tank's
+count is one sloshing mode per surface DOF of its liquid (all below 2 Hz) and its structure's modes below the
+cutoff, so a part asks for its liquids' surface DOF plus the structure's share of :data:`PART_REDUCTION`: the
+structure's counts are 57, 59 and 61 (LH2 tank), 36, 39 and 39 (LOX tank) at fluid_mesh 2, 3 and 4 (16 wall
+sectors; finer liquids have more sectors and more shell modes), 44 for the core.
 
 Damping: each part's kept modes are damped by the table at their own fixed-interface frequencies and its
 constraint modes not at all (:func:`freefree.substructures.reduced_cb`), so with the parts' viscous damping the
@@ -55,8 +58,9 @@ from .shell_launcher import DAMPING_TABLE, TOP_GRID, ShellLauncher
 
 CORE = "core"
 TANK_PART = "{} tank"                    # the part of a tank ("LH2" -> "LH2 tank")
-# per part: (cutoff_hz, the modes asked of its Lanczos run, above its count below the cutoff; module docstring)
-PART_REDUCTION = {"LH2 tank": (80.0, 100), "LOX tank": (80.0, 80), CORE: (200.0, 60)}
+# per part: (cutoff_hz, the structure's modes asked of its Lanczos run beyond one per surface DOF of its liquids,
+# above its count below the cutoff; module docstring)
+PART_REDUCTION = {"LH2 tank": (80.0, 68), "LOX tank": (80.0, 48), CORE: (200.0, 60)}
 
 
 @dataclass(frozen=True)
@@ -118,16 +122,22 @@ def part_reduce(boundary: Sequence[int], cutoff_hz: float, n_modes: int, damping
 def campaign_inputs(L: ShellLauncher, reduction: Optional[Mapping[str, tuple[float, int]]] = PART_REDUCTION,
                     damping_table=DAMPING_TABLE) -> list[SubstructureInput]:
     """The campaign's substructures: the vehicle's parts (:func:`vehicle_parts`), each full and reduced in
-    the job on its boundary (:func:`part_boundaries`) with ``reduction[name]`` = (cutoff_hz, n_modes asked),
-    and "payload" as the one-vehicle job has it. ``reduction`` None: the vehicle's parts are not reduced
-    (their unreduced assembly, for checks)."""
+    the job on its boundary (:func:`part_boundaries`) with ``reduction[name]`` = (cutoff_hz, the structure's
+    modes asked; the part asks for its liquids' surface DOF more), and "payload" as the one-vehicle job has it.
+    ``reduction`` None: the vehicle's parts are not reduced (their unreduced assembly, for checks)."""
     parts = vehicle_parts(L)
     bounds = part_boundaries(L, parts)
-    subs = [part_input(p, None if reduction is None else
-                       part_reduce(bounds[p.name], *reduction[p.name], damping_table=damping_table)) for p in parts]
+
+    def reduce(p: VehiclePart) -> Optional[ReduceSettings]:
+        if reduction is None:
+            return None
+        cutoff_hz, structure_modes = reduction[p.name]
+        sloshing = sum(lq.dofs.size for lq in p.liquids)
+        return part_reduce(bounds[p.name], cutoff_hz, structure_modes + sloshing, damping_table=damping_table)
     full = L.payload.full
     pr = replace(L.payload.reduce, damping=None, damping_table=damping_table)
-    return subs + [SubstructureInput("payload", full.dofs, full.K, full.M, {"dead": full.extra["dead"]}, reduce=pr)]
+    return [part_input(p, reduce(p)) for p in parts] + [
+        SubstructureInput("payload", full.dofs, full.K, full.M, {"dead": full.extra["dead"]}, reduce=pr)]
 
 
 def part_drawings(L: ShellLauncher) -> dict[str, Drawing]:

@@ -82,10 +82,13 @@ def test_with_the_payload_the_pendulum_term_and_the_modes_are_the_builders(launc
 
 
 def test_each_part_keeps_every_mode_below_its_cutoff(launcher):
-    """Each part's Lanczos run finds more modes than lie below its cutoff (so the cutoff, not the count, ends
-    it): every kept mode below it, fewer kept than asked; boundaries of 6 DOF per grid."""
+    """Each part's Lanczos run (the structure's share of PART_REDUCTION and one mode per surface DOF of its liquid)
+    finds more modes than lie below its cutoff (so the cutoff, not the count, ends it): every kept mode below it,
+    fewer kept than asked; boundaries of 6 DOF per grid."""
+    asked = {s.name: s.reduce.n_modes for s in C.campaign_inputs(launcher)}
+    assert [asked[k] for k in C.PART_REDUCTION] == [68 + 32, 48 + 32, 60]       # 32 surface DOF per liquid
     for sub in C.campaign_inputs(launcher)[:-1]:
-        cutoff, asked = C.PART_REDUCTION[sub.name]
+        cutoff, asked = C.PART_REDUCTION[sub.name][0], sub.reduce.n_modes
         cb = reduce_part(sub, blocks=True).cb
         f = cb.frequencies_hz[:cb.n_modes]
         assert cb.n_modes < asked and f.max() < cutoff, (sub.name, cb.n_modes, f.max())
