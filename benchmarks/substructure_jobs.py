@@ -1,7 +1,8 @@
 """Benchmark: a substructures job on real workers: its parts reduced side by side on 1 and 2 workers, and a
 second job that reuses every reduction. Prints a markdown table.
 
-    python -m benchmarks.substructure_jobs [--example launcher|shell_campaign] [--redis redis://127.0.0.1:6379/7]
+    python -m benchmarks.substructure_jobs [--example launcher|shell_campaign|shell_launcher]
+                                           [--redis redis://127.0.0.1:6379/7]
                                            [--mesh N] [--repeat 3] [--threads N]
 
 ``--example launcher`` (the default): ``launcher_reduced.json`` of ``freefree example launcher`` (both parts, the
@@ -9,16 +10,17 @@ vehicle and the payload, reduced in the job: two chunk tasks, then the assemblin
 120 modes, a 400-point modal FRF). ``--example shell_campaign``: ``shell_campaign_prestress.json`` of ``freefree
 example shell_campaign`` (the shell launcher's vehicle as three parts, LH2 tank, LOX tank and core, plus the
 payload, all reduced in the job: four chunk tasks, the costliest first, then the analysis: the four prestress
-cases, 180 modes, a 97-point modal FRF with the parts' viscous damping). Starts its own processes on one fresh
-data directory and a Redis broker: for each row a queue with its ``freefree serve`` and its workers (one, then two
-``freefree worker --concurrency 1``), all warmed up and kept running, the rows' jobs alternating so that both see
-the same machine (``--threads``: the BLAS threads of each worker pool process, ``FREEFREE_WORKER_THREADS``,
-default 1 as the worker's). Every measured pair of jobs runs under a principal of its own, so nothing is kept for
-its first job, and its second job (the same spec again) finds what the first kept. A job's time is its record's
-created_at to finished_at (queueing, the chunk messages, the join, the result written). Baseline: 1 worker,
-measured in the same run. Also measured in this process (on the workers' threads): each part's reduction and the
-analysis alone, where the time goes; and the load average when the jobs started (another process's load slows
-every row).
+cases, 180 modes, a 97-point modal FRF with the parts' viscous damping). ``--example shell_launcher``: the same
+analysis on the one-vehicle form (``shell_launcher_prestress.json``: the vehicle and the payload reduced in the
+job), what the campaign's cut is measured against. Starts its own processes on one fresh data directory and a
+Redis broker: for each row a queue with its ``freefree serve`` and its workers (one, then two ``freefree worker
+--concurrency 1``), all warmed up and kept running, the rows' jobs alternating so that both see the same machine
+(``--threads``: the BLAS threads of each worker pool process, ``FREEFREE_WORKER_THREADS``, default 1 as the
+worker's). Every measured pair of jobs runs under a principal of its own, so nothing is kept for its first job,
+and its second job (the same spec again) finds what the first kept. A job's time is its record's created_at to
+finished_at (queueing, the chunk messages, the join, the result written). Baseline: 1 worker, measured in the same
+run. Also measured in this process (on the workers' threads): each part's reduction and the analysis alone, where
+the time goes; and the load average when the jobs started (another process's load slows every row).
 """
 from __future__ import annotations
 
@@ -41,7 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from benchmarks.service_latency import Procs, free_port  # noqa: E402
-from cli.examples import write_launcher_job, write_shell_campaign_job  # noqa: E402
+from cli.examples import write_launcher_job, write_shell_campaign_job, write_shell_launcher_job  # noqa: E402
 from freefree_client import Client  # noqa: E402
 from schemas.spec import parse_spec  # noqa: E402
 
@@ -49,7 +51,9 @@ from schemas.spec import parse_spec  # noqa: E402
 EXAMPLES = {"launcher": (lambda folder, mesh: write_launcher_job(folder, fluid_mesh=mesh)["reduced"], 3,
                          "launcher_reduced.json"),
             "shell_campaign": (lambda folder, mesh: write_shell_campaign_job(folder, fluid_mesh=mesh)["prestress"], 2,
-                               "shell_campaign_prestress.json")}
+                               "shell_campaign_prestress.json"),
+            "shell_launcher": (lambda folder, mesh: write_shell_launcher_job(folder, fluid_mesh=mesh)["prestress"], 2,
+                               "shell_launcher_prestress.json")}
 SECOND = "second job (reuses every part)"
 
 
