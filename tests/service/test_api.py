@@ -35,11 +35,16 @@ def upload_spec(client, spec_path: Path, headers=None) -> dict:
 
 
 def local_result(spec_path: Path) -> dict:
+    """The spec's one-task result in this process (``freefree run``'s code path), on the workers' BLAS threads
+    (one: FREEFREE_WORKER_THREADS unset), so that a service run agrees with it bit for bit (on other threads
+    the sums, PARDISO's among them, round otherwise)."""
+    from threadpoolctl import threadpool_limits
     from schemas.spec import parse_spec_json
     from jobs.inputs import local_resolver
     from jobs.runners import run_job, to_json_ready
     spec = parse_spec_json(spec_path.read_text())
-    return to_json_ready(run_job(spec, local_resolver(spec_path.parent)))
+    with threadpool_limits(limits=1):
+        return to_json_ready(run_job(spec, local_resolver(spec_path.parent)))
 
 
 def freqs(result) -> dict:

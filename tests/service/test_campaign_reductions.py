@@ -9,11 +9,11 @@ import re
 from pathlib import Path
 
 import httpx
-import numpy as np
 import pytest
 
 from cli.examples import write_shell_campaign_job
 from jobs.store import Store
+from tests.jobs.test_reductions import same
 from tests.service.conftest import stop
 from tests.service.test_api import local_result
 from tests.service.test_crashes import _wait_all
@@ -40,26 +40,6 @@ def _result(url: str, job_id: str) -> dict:
     return httpx.get(f"{url}/v1/jobs/{job_id}/result", timeout=30).json()
 
 
-def agree(a: dict, b: dict, rtol: float = 1e-9) -> None:
-    """Two results of one spec agree to ``rtol``: the parts' reduction keys, kept modes and their frequencies,
-    every case's elastic mode frequencies and FRF magnitudes (relative to the largest). Not bit for bit, and not
-    what only round-off defines (the rigid modes' frequencies, the residual norms): the threaded sparse
-    factorizations (PARDISO) round differently from one process to the next, which two ``freefree run`` of this
-    spec show as well (measured: 9e-12 of the magnitudes)."""
-    assert list(a["substructures"]) == list(b["substructures"])
-    for name, s in a["substructures"].items():
-        t = b["substructures"][name]
-        assert (s["key"], s["cb"]["n_modes"]) == (t["key"], t["cb"]["n_modes"]), name
-        np.testing.assert_allclose(s["cb"]["frequencies_hz"], t["cb"]["frequencies_hz"], rtol=rtol, err_msg=name)
-    assert [c["name"] for c in a["cases"]] == [c["name"] for c in b["cases"]]
-    for ca, cb in zip(a["cases"], b["cases"]):
-        f = [[m["frequency_hz"] for m in c["modes"] if m["type"] != "rigid"] for c in (ca, cb)]
-        np.testing.assert_allclose(f[0], f[1], rtol=rtol, err_msg=ca["name"])
-        for oa, ob in zip(ca["frf"]["outputs"], cb["frf"]["outputs"]):
-            ma, mb = np.asarray(oa["magnitude"]), np.asarray(ob["magnitude"])
-            np.testing.assert_allclose(ma, mb, rtol=0, atol=rtol * ma.max(), err_msg=ca["name"])
-
-
 def test_each_part_in_its_own_chunk_and_the_campaigns_next_job_reuses_them_all(redis_env, database_url, tmp_path,
                                                                               campaign):
     serve, url, worker = _start(tmp_path, database_url)
@@ -74,7 +54,7 @@ def test_each_part_in_its_own_chunk_and_the_campaigns_next_job_reuses_them_all(r
         assert sorted(made) == sorted(PARTS), made                     # one chunk per part, each reduced once
         result = _result(url, first)
         assert [result["substructures"][p]["reused"] for p in PARTS] == [False] * len(PARTS)
-        agree(result, one_task)
+        same(result, one_task)
 
         path, one_task = campaign["control"]
         second = _submit(url, path)
@@ -83,7 +63,7 @@ def test_each_part_in_its_own_chunk_and_the_campaigns_next_job_reuses_them_all(r
         assert [again["substructures"][p]["reused"] for p in PARTS] == [True] * len(PARTS)
         assert [again["substructures"][p]["key"] for p in PARTS] == [result["substructures"][p]["key"] for p in PARTS]
         assert f"job {second}: part" not in (tmp_path / "worker.log").read_text()      # nothing reduced again
-        agree(again, one_task)
+        same(again, one_task)
     finally:
         stop(serve)
         stop(worker)
