@@ -35,9 +35,9 @@ def limit_threads(threads: int) -> None:
     """Let this process and the pool processes it forks use ``threads`` BLAS, MKL and OpenMP threads each: the
     environment for the libraries that load later (a pool process loads scipy's BLAS and MKL with its first
     task, and reads it then), threadpoolctl for those loaded already (numpy's BLAS; a fork keeps the limit).
-    Unlimited, every pool process runs as many threads as the host has cores: slower on one thread's work
-    (measured on 2 cores, the shell campaign's analysis alone: 1.5 s on one thread, 2.2 s on two) and far slower
-    beside another busy process (12 s), as two workers on one host are."""
+    Unlimited, every pool process runs as many threads as the host has cores, and two busy ones on a host wait
+    on each other's threads (benchmarks/substructure_jobs.py on 2 cores, the shell campaign's first job: 2.1 s on
+    one worker and 1.6 s on two with one thread each, 3.7 s and 4.6 s with two)."""
     from threadpoolctl import threadpool_limits
     for var in THREAD_VARIABLES:
         os.environ[var] = str(int(threads))

@@ -88,8 +88,8 @@ class Settings(BaseSettings):
                                            "delivery; doubled after each further one (at most 10 minutes)")
     webhook_timeout_seconds: float = Field(10.0, gt=0, description="connect and read timeout of one delivery")
     worker_threads: int = Field(1, ge=1, description="BLAS, MKL and OpenMP threads of each worker pool process "
-                                "(scale out by pool processes and workers, one per core; more threads pay only for "
-                                "a large model on an otherwise idle host)")
+                                "(scale out by pool processes and workers, one per core; more threads can pay only "
+                                "for a large model on a host with cores to spare)")
 
     @property
     def sweep_interval(self) -> float:
