@@ -193,7 +193,10 @@ class PardisoFactor:
         self._numeric(allow_perturbed)
 
     def _numeric(self, allow_perturbed: bool) -> None:
-        """Phase 22, the numeric factorization, and what it reports (inertia, perturbed pivots, fill)."""
+        """Phase 22, the numeric factorization, and what it reports (inertia, perturbed pivots, fill); the
+        control parameters it ran with are kept for a second factor on the same handle (a solve may change
+        some of them afterwards, e.g. iparm(12) for a transposed solve)."""
+        self._iparm_factored = self._iparm.copy()
         self._call(22, np.zeros((self.n, 1), dtype=self.dtype))
         self.n_negative = int(self._iparm[22]) if self.mtype == -2 else None
         self.n_perturbed = int(self._iparm[13])
@@ -221,7 +224,7 @@ class PardisoFactor:
 
     def _factorize_on(self, owner: "PardisoFactor", allow_perturbed: bool) -> None:
         """The numeric factorization as ``owner``'s second factor (mnum 2), on its symbolic analysis."""
-        self._pt, self._perm, self._iparm = owner._pt, owner._perm, owner._iparm.copy()
+        self._pt, self._perm, self._iparm = owner._pt, owner._perm, owner._iparm_factored.copy()
         self._mnum, self._owner = 2, owner
         owner._sibling = weakref.ref(self)
         self.ordering_reused = True
