@@ -58,11 +58,11 @@ def phi_mr(K: Bordered, *, symmetric: bool | None = None, backend: str = "auto",
     try:
         f = factorize(K.mm, symmetric=symmetric, backend=backend, reuse=ordering, share=share)
         phi = -np.asarray(f.solve(rhs)).reshape(rhs.shape)
-        last = np.inf
+        last, kmm_norm = np.inf, _norm_inf(K.mm)
         for _ in range(refinement_steps):        # iterative refinement on the same factor
             residual = rhs + np.asarray(K.mm @ phi)
             norm = float(np.abs(residual).max())
-            if norm <= _REFINED * _scale(K, phi, rhs) or norm > 0.5 * last:    # at round-off: done
+            if norm <= _REFINED * _scale(kmm_norm, phi, rhs) or norm > 0.5 * last:    # at round-off: done
                 break
             last = norm
             phi -= np.asarray(f.solve(residual)).reshape(rhs.shape)
@@ -77,10 +77,13 @@ def phi_mr(K: Bordered, *, symmetric: bool | None = None, backend: str = "auto",
 _REFINED = 1e-16       # backward error ||K_mr + K_mm phi|| / (||K_mm|| ||phi|| + ||K_mr||) of a converged phi_mr
 
 
-def _scale(K: Bordered, phi: np.ndarray, rhs: np.ndarray) -> float:
+def _norm_inf(A) -> float:
+    """max_i sum_j |A_ij| of a sparse or dense matrix."""
+    return float(abs(A).sum(axis=1).max()) if hasattr(A, "tocsr") else float(np.abs(A).sum(axis=1).max())
+
+
+def _scale(kmm_norm: float, phi: np.ndarray, rhs: np.ndarray) -> float:
     """||K_mm|| ||phi|| + ||K_mr|| (infinity norms): the scale of the residual K_mr + K_mm phi's round-off."""
-    kmm_norm = float(abs(K.mm).sum(axis=1).max()) if hasattr(K.mm, "tocsr") else float(
-        np.abs(K.mm).sum(axis=1).max())
     return kmm_norm * float(np.abs(phi).max()) + float(np.abs(rhs).max()) + np.finfo(float).tiny
 
 
@@ -97,11 +100,11 @@ def phi_mr_shifted(K: Bordered, solve_shifted, sigma: float, *, rtol: float = _R
     None if it does not converge (then K_mm is factorized directly)."""
     rhs = np.asarray(K.mr, dtype=float)
     phi = -solve_shifted(rhs)
-    last = np.inf
+    last, kmm_norm = np.inf, _norm_inf(K.mm)
     for _ in range(max_iter):
         residual = rhs + np.asarray(K.mm @ phi)
         norm = float(np.abs(residual).max())
-        scale = _scale(K, phi, rhs)
+        scale = _scale(kmm_norm, phi, rhs)
         if not np.isfinite(norm):
             return None
         if norm <= rtol * scale or (norm > 0.5 * last and norm <= 1e-10 * scale):

@@ -126,3 +126,19 @@ def test_scalar_points_do_not_move_under_rigid_motion():
     np.testing.assert_array_equal(X[0], [1, 0, 0, 0, 0, -1.0])   # theta_z moves x by -r_y
     with pytest.raises(InputError, match="not in 0..6"):
         DofTable([1], [7], [[0, 0, 0]])
+
+
+def test_bordered_products_of_a_vector_and_of_a_block_equal_the_dense_matrix():
+    """A single vector goes through the whole matrix as one CSR (built at the first such product), a block
+    through the four parts: both equal the dense matrix's product, and repeated products stay equal."""
+    from freefree.erd import Bordered
+    rng = np.random.default_rng(3)
+    R, n = 3, 40
+    mm = sp.random(n, n, density=0.1, random_state=4, format="csr") + sp.identity(n, format="csr")
+    B = Bordered(rng.standard_normal((R, R)), rng.standard_normal((R, n)), rng.standard_normal((n, R)), mm)
+    D = B.to_dense()
+    x, X = rng.standard_normal(R + n), rng.standard_normal((R + n, 5))
+    for _ in range(2):
+        np.testing.assert_allclose(B.matvec(x), D @ x, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(B.matvec(X), D @ X, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(B.matvec(X[:, 2]), B.matvec(X)[:, 2], rtol=1e-13, atol=1e-13)
