@@ -20,11 +20,19 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def _settings(data_dir: Optional[str]):
+    """The service's settings from the environment; a bad FREEFREE_* value is an InputError naming it."""
+    from pydantic import ValidationError
+
     from jobs.settings import Settings
     if data_dir:
         # the environment carries it to the supervised worker and to anything else this process starts
         os.environ["FREEFREE_DATA_DIR"] = str(Path(data_dir).resolve())
-    return Settings()
+    try:
+        return Settings()
+    except ValidationError as exc:
+        bad = "; ".join(f"FREEFREE_{'_'.join(map(str, e['loc'])).upper()}={e.get('input')!r}: {e['msg']}"
+                        for e in exc.errors())
+        raise InputError(f"bad setting: {bad}") from None
 
 
 # -- worker -----------------------------------------------------------------------------------------

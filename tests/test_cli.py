@@ -159,3 +159,13 @@ def test_bad_input_is_one_line_with_exit_2(beam_dir, capsys, edit, message):
     assert code == 2
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     assert re.search(message, err), err
+
+
+@pytest.mark.parametrize("var, value, says", [("FREEFREE_WORKER_THREADS", "abc", "valid integer"),
+                                              ("FREEFREE_MAX_ATTEMPTS", "0", "greater than or equal to 1")])
+def test_a_bad_setting_is_named_with_exit_2_not_a_traceback(monkeypatch, capsys, tmp_path, var, value, says):
+    monkeypatch.setenv(var, value)
+    monkeypatch.setenv("FREEFREE_DATA_DIR", str(tmp_path))
+    assert main(["worker"]) == 2
+    err = capsys.readouterr().err
+    assert f"{var}={value!r}" in err and says in err and "Traceback" not in err
