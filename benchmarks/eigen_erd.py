@@ -22,6 +22,7 @@ Rows:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -72,12 +73,18 @@ def run_plain(n_dof: int, modes: int, factor: str) -> dict:
     import scipy.sparse.linalg as spla
     from threadpoolctl import threadpool_limits
     from freefree.factor import factorize
+    from freefree.threads import sequential_openblas
     solid = build(n_dof)
     K = (solid.K + solid.KG).tocsc()
     M = solid.M.tocsc()
     sigma = -(2 * np.pi) ** 2 + 1.25 * _pendulum_estimate(solid)
     t0 = time.perf_counter()
-    with threadpool_limits(1):
+    # scipy's default on one thread (SuperLU is sequential; OpenBLAS's threads only slow ARPACK's small
+    # products); eigsh + PARDISO with the threads a user gets, or with OpenBLAS on one thread and MKL on
+    # its own (the thread setup freefree's ARPACK runs in: the strongest form of the baseline)
+    limits = {"default": threadpool_limits(1), "pardiso": contextlib.nullcontext(),
+              "pardiso-openblas1": sequential_openblas()}[factor]
+    with limits:
         if factor == "default":
             w, _ = spla.eigsh(K, k=modes, M=M, sigma=sigma, which="LM")
             fmb = None
@@ -124,6 +131,8 @@ def one(kind: str, n_dof: int, modes: int) -> dict:
         out = run_plain(n_dof, modes, "default")
     elif kind == "eigsh-pardiso":
         out = run_plain(n_dof, modes, "pardiso")
+    elif kind == "eigsh-pardiso-openblas1":
+        out = run_plain(n_dof, modes, "pardiso-openblas1")
     elif kind in ("dense", "lanczos"):
         out = run_dense_crossover(n_dof, modes, kind)
     else:

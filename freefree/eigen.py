@@ -44,6 +44,7 @@ from .erd import Bordered
 from .errors import InputError, SolverError
 from .factor import FillOrdering, check_memory, choose_backend, factorize
 from .krylov import RitzPairs, arnoldi_pairs, block_krylov_schur
+from .threads import sequential_openblas
 
 TWO_PI = 2.0 * np.pi
 DENSE_MAX = 400           # ERD systems up to this size go to LAPACK (the crossover measured in benchmarks/)
@@ -254,7 +255,7 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
             continue
         n = K.shape[0]
         if settings.algorithm == "arpack":
-            with threadpool_limits(limits=1):     # ARPACK's small dense products are fastest on one thread
+            with sequential_openblas():     # ARPACK's small dense products on one thread; PARDISO's on its own
                 lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol or DEFAULT_TOL, settings.ncv)
         else:
             d = mass_scaling(M)[:, None]
@@ -444,7 +445,7 @@ def _general_pairs(solve, M: Bordered, d: np.ndarray, want: int, settings: "Kryl
     n = d.shape[0]
     if settings.algorithm == "arpack":
         dv = d[:, 0]
-        with threadpool_limits(limits=1):     # ARPACK's small dense products are fastest on one thread
+        with sequential_openblas():     # ARPACK's small dense products on one thread; PARDISO's on its own
             pairs = arnoldi_pairs(lambda v: dv * solve(M.matvec(v / dv)), n, want, tol=tol, ncv=settings.ncv)
         if vectors_independent(pairs.vectors):
             return pairs
