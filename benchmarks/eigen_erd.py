@@ -17,7 +17,9 @@ Rows:
 - scipy eigsh default: eigsh(K + KG, M, sigma) of the untransformed model, scipy's own SuperLU shift-invert
   (the baseline; only where it finishes in minutes);
 - eigsh + PARDISO: the untransformed model with a PARDISO factorization behind OPinv (best available
-  factorization, no ERD, no control).
+  factorization, no ERD, no control), with the threads a user gets (the baseline of the ratio column);
+- eigsh + PARDISO, OpenBLAS on one thread: the same in the thread setup freefree's Krylov loop runs in
+  (MKL on its threads, OpenBLAS on one).
 """
 from __future__ import annotations
 
@@ -168,30 +170,30 @@ def main() -> None:
         return
     print(f"# ERD + control + {a.modes} modes, 3D hex block with dead-load K^g; "
           f"{os.cpu_count()} CPUs; seconds, peak RSS MB of the row's process")
-    print("| DOF | method | seconds | x faster than scipy default | x faster than freefree (auto: ARPACK) | "
+    print("| DOF | method | seconds | x faster than scipy default | x faster than eigsh + PARDISO | "
           "passes over the factor | peak RSS MB | solve's memory MB | factor MB | mode 7 Hz | max rigid Hz |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n in a.sizes:
-        kinds = ["freefree-auto", "freefree-block", "eigsh-pardiso"]
+        kinds = ["freefree-auto", "freefree-block", "eigsh-pardiso", "eigsh-pardiso-openblas1"]
         if n <= a.superlu_max:
             kinds.append("freefree-superlu")
         if n <= a.default_max:
             kinds.append("eigsh-default")
         rows = {k: spawn(k, n, a.modes, a.timeout) for k in kinds}
         base = rows.get("eigsh-default")
-        single = rows.get("freefree-auto")
+        plain = rows.get("eigsh-pardiso")
         for k, r in rows.items():
             if r is None or "seconds" not in r:
                 print(f"| {n} | {k} | {r} | | | | | | | | |")
                 continue
             speed = f"{base['seconds'] / r['seconds']:.1f}" if base and "seconds" in base else ""
-            vs_single = f"{single['seconds'] / r['seconds']:.2f}" if single and "seconds" in single else ""
+            vs_plain = f"{plain['seconds'] / r['seconds']:.2f}" if plain and "seconds" in plain else ""
             f_el = r["f"][6]    # the first elastic mode both with and without control (6 rigid/pendulum)
             fmb = "" if r.get("factor_mb") is None else f"{r['factor_mb']:.0f}"
             rig = f"{r['max_rigid_hz']:.1e}" if r.get("max_rigid_hz") is not None else ""
             label = k + (f" ({r['backend']})" if "backend" in r else "")
             solve_mb = f"{r['solve_mb']:.0f}" if "solve_mb" in r else ""
-            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {vs_single} | {r.get('passes', '')} | "
+            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {vs_plain} | {r.get('passes', '')} | "
                   f"{r['peak_rss_mb']:.0f} | {solve_mb} | {fmb} | {f_el:.4f} | {rig} |", flush=True)
     if a.crossover:
         print()

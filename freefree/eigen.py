@@ -255,12 +255,13 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
             continue
         n = K.shape[0]
         if settings.algorithm == "arpack":
-            with sequential_openblas():     # ARPACK's small dense products on one thread; PARDISO's on its own
+            with sequential_openblas():     # the Krylov loop's dense products on one thread, PARDISO on its own
                 lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol or DEFAULT_TOL, settings.ncv)
         else:
             d = mass_scaling(M)[:, None]
-            r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
-                                   block=settings.block, tol=tol or DEFAULT_TOL)
+            with sequential_openblas():
+                r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
+                                       block=settings.block, tol=tol or DEFAULT_TOL)
             lam, V = refined_ritz(op, M, r.vectors / d, k)
             record = {"library": "block Krylov-Schur shift-invert (freefree.krylov), bordered Schur solve",
                       "tol": tol or DEFAULT_TOL, **r.stats.to_dict()}
@@ -445,12 +446,13 @@ def _general_pairs(solve, M: Bordered, d: np.ndarray, want: int, settings: "Kryl
     n = d.shape[0]
     if settings.algorithm == "arpack":
         dv = d[:, 0]
-        with sequential_openblas():     # ARPACK's small dense products on one thread; PARDISO's on its own
+        with sequential_openblas():     # the Krylov loop's dense products on one thread, PARDISO on its own
             pairs = arnoldi_pairs(lambda v: dv * solve(M.matvec(v / dv)), n, want, tol=tol, ncv=settings.ncv)
         if vectors_independent(pairs.vectors):
             return pairs
-    pairs = block_krylov_schur(lambda V: d * solve(M.matvec(V / d)), n, want, hermitian=False,
-                               block=settings.block, tol=tol)
+    with sequential_openblas():
+        pairs = block_krylov_schur(lambda V: d * solve(M.matvec(V / d)), n, want, hermitian=False,
+                                   block=settings.block, tol=tol)
     if settings.algorithm == "arpack":
         # ARPACK computes each eigenvector from the Schur form on its own, and for a repeated eigenvalue (the
         # controlled rigid modes of a follower case) it may return one vector twice; the block solver keeps
