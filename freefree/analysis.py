@@ -72,7 +72,7 @@ class EigenSettings:
     left_vectors: bool = True       # nonsymmetric cases: the left modes too (a modal FRF needs them)
     algorithm: str = "auto"         # auto | block (block Krylov-Schur) | arpack (eigsh); see eigen.KrylovSettings
     block_size: int | None = None   # vectors per pass over the factor (None: from n_modes)
-    threads: int | None = None      # BLAS/MKL threads during the solve (None: all; ARPACK runs best on 1)
+    threads: int | None = None      # BLAS/MKL threads during the solve (None: all; the Krylov loop keeps OpenBLAS on 1)
 
 
 @dataclass
