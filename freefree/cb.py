@@ -78,7 +78,8 @@ import scipy.sparse.linalg as spla
 from .dofsets import DofTable, describe_dof
 from .erd import rigid_body_vectors
 from .errors import InputError, SolverError
-from .factor import factorize
+from .factor import cholesky_factor, factorize
+from .threads import sequential_openblas
 
 TWO_PI = 2.0 * np.pi
 DENSE_INTERIOR_MAX = 1200          # interior sets up to this size use LAPACK for the fixed-interface modes
@@ -192,6 +193,52 @@ def _dense(A) -> np.ndarray:
     return A.toarray() if sp.issparse(A) else np.asarray(A)
 
 
+def _interior_factor(K_ii: sp.csr_matrix, backend):
+    """The factor of K_ii: PARDISO's Cholesky where PARDISO is the backend and K_ii is positive definite (as it
+    is when the boundary restrains every rigid motion), whose split solves give the fixed-interface modes'
+    symmetric standard form (:func:`_sparse_fixed_interface_modes`); otherwise :func:`factorize`'s, whose
+    singularity and inertia checks name what is wrong."""
+    chol = cholesky_factor(K_ii, backend)
+    if chol is not None:
+        return chol
+    try:
+        factor = factorize(K_ii.tocsc(), symmetric=True, backend=backend)
+    except SolverError as exc:
+        raise InputError(f"craig_bampton: K_ii is singular ({exc}): the boundary set does not restrain "
+                         "every rigid-body motion of the substructure") from None
+    if factor.n_negative:
+        raise InputError(f"craig_bampton: K_ii has {factor.n_negative} negative pivots: the boundary set does "
+                         "not restrain every rigid-body motion (or K is not positive semi-definite)")
+    return factor
+
+
+def _sparse_fixed_interface_modes(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, factor, k: int):
+    """The k lowest eigenpairs (lambda, phi) of K_ii phi = lambda M_ii phi by ARPACK's Lanczos, converged to
+    machine precision (ARPACK's default tol): a reduction is kept and reused, and the same part reduced by
+    another process must give the same CB model to round-off.
+
+    With a Cholesky factor K_ii = P L L' P', the symmetric standard form
+
+        C_s y = nu y,   C_s = L^-1 P' M_ii P L^-T,   nu = 1 / lambda,   phi = P L^-T y
+
+    costs one M_ii product and one pass over the factor per Lanczos step; the generalized shift-invert mode
+    (C = K_ii^-1 M_ii in the M_ii-inner product), used with any other factor, needs about three M_ii products
+    per step for its inner products (on a wet tank's interior, where the liquid's mass couples the wetted
+    wall, those cost more than the solve). A massless direction (nu = 0) is no mode and is dropped."""
+    n_i = K_ii.shape[0]
+    v0 = np.random.default_rng(7).standard_normal(n_i)
+    with sequential_openblas():
+        if getattr(factor, "split_solves", False):
+            op = spla.LinearOperator((n_i, n_i), matvec=lambda y: factor.forward(M_ii @ factor.backward(y)),
+                                     dtype=float)
+            nu, Y = spla.eigsh(op, k=k, which="LA", v0=v0)
+            keep = nu > 1e-300 * max(float(np.max(nu, initial=0.0)), 1.0)
+            return 1.0 / nu[keep], np.asarray(factor.backward(Y[:, keep])).reshape(n_i, -1)
+        opinv = spla.LinearOperator((n_i, n_i), matvec=lambda b: np.asarray(factor.solve(b)).ravel(),
+                                    dtype=float)
+        return spla.eigsh(K_ii, k=k, M=M_ii, sigma=0.0, OPinv=opinv, which="LM", v0=v0)
+
+
 def _fixed_interface_modes(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, factor, n_modes, cutoff_hz, backend):
     """Lowest fixed-interface modes, mass-normalised, by count and/or cutoff."""
     n_i = K_ii.shape[0]
@@ -213,14 +260,9 @@ def _fixed_interface_modes(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, factor, n_m
         keep = nu > 1e-300 * max(abs(nu[0]), 1.0)
         lam, V = 1.0 / nu[keep], V[:, keep]
     else:
-        opinv = spla.LinearOperator((n_i, n_i), matvec=lambda b: np.asarray(factor.solve(b)).ravel(),
-                                    dtype=float)
         k = min(n_i - 2, limit if n_modes is not None else 20)
         while True:
-            # converged to machine precision (ARPACK's default tol): a reduction is kept and reused, and the
-            # same part reduced by another process must give the same CB model to round-off
-            lam, V = spla.eigsh(K_ii, k=k, M=M_ii, sigma=0.0, OPinv=opinv, which="LM",
-                                v0=np.random.default_rng(7).standard_normal(n_i))
+            lam, V = _sparse_fixed_interface_modes(K_ii, M_ii, factor, k)
             order = np.argsort(lam)
             lam, V = lam[order], V[:, order]
             if lam_cut is None or lam[-1] > lam_cut or k >= min(limit, n_i - 2):
@@ -299,14 +341,7 @@ def craig_bampton(K, M, dofs: DofTable, boundary: Sequence[Sequence[int]], *, n_
     i = np.setdiff1d(np.arange(n), b)
     nb, n_i = b.size, i.size
     K_ii, M_ii = K[i][:, i].tocsr(), M[i][:, i].tocsr()
-    try:
-        factor = factorize(K_ii.tocsc() if n_i > 0 else K_ii, symmetric=True, backend=backend) if n_i else None
-    except SolverError as exc:
-        raise InputError(f"craig_bampton: K_ii is singular ({exc}): the boundary set does not restrain "
-                         "every rigid-body motion of the substructure") from None
-    if factor is not None and factor.n_negative:
-        raise InputError(f"craig_bampton: K_ii has {factor.n_negative} negative pivots: the boundary set does "
-                         "not restrain every rigid-body motion (or K is not positive semi-definite)")
+    factor = _interior_factor(K_ii, backend) if n_i else None
     K_ib = K[i][:, b]
     Psi = -np.asarray(factor.solve(K_ib.toarray())).reshape(n_i, nb) if n_i else np.zeros((0, nb))
     lam, Phi = _fixed_interface_modes(K_ii, M_ii, factor, n_modes, cutoff_hz, backend) if n_i else \

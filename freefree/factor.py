@@ -138,7 +138,8 @@ class PardisoFactor:
     backend = "pardiso"
 
     def __init__(self, A: sp.spmatrix, symmetric: bool, allow_perturbed: bool = False,
-                 reuse: FillOrdering | None = None, share: "PardisoFactor | None" = None):
+                 reuse: FillOrdering | None = None, share: "PardisoFactor | None" = None,
+                 positive_definite: bool = False):
         self._fn = _mkl_pardiso()
         self.dtype = np.complex128 if np.iscomplexobj(A.data if sp.issparse(A) else A) else np.float64
         A = sp.csr_matrix(A, dtype=self.dtype)
@@ -152,7 +153,9 @@ class PardisoFactor:
         if self.dtype == np.complex128:
             self.mtype = 6 if symmetric else 13        # complex symmetric (not Hermitian) / nonsymmetric
         else:
-            self.mtype = -2 if symmetric else 11
+            # a real symmetric positive definite matrix may take the Cholesky A = P L L' P' (mtype 2), whose
+            # forward and backward halves are solves of their own (:meth:`forward`, :meth:`backward`)
+            self.mtype = (2 if positive_definite else -2) if symmetric else 11
         self._data = np.ascontiguousarray(A.data)
         self._ia = (A.indptr + 1).astype(np.int32)
         self._ja = (A.indices + 1).astype(np.int32)
@@ -169,8 +172,8 @@ class PardisoFactor:
         self._iparm[1] = 2      # METIS nested dissection ordering
         self._iparm[7] = 0      # no iterative refinement: each solve is one pass over the factor
         self._iparm[9] = 13     # pivot perturbation 1e-13 (K - sigma M is positive definite here)
-        self._iparm[10] = 0 if self.mtype == -2 else 1   # scaling and weighted matching, except for the
-        self._iparm[12] = 0 if self.mtype == -2 else 1   # real symmetric (positive definite here) case
+        self._iparm[10] = 0 if self.mtype in (-2, 2) else 1   # scaling and weighted matching, except for
+        self._iparm[12] = 0 if self.mtype in (-2, 2) else 1   # the real symmetric (positive definite) cases
         self._iparm[17] = -1    # report nnz(factor)
         # a real symmetric matrix keeps its METIS ordering (iparm(5) = 2: returned in perm) for the next
         # factorization of a pattern within this one, or takes the one given (iparm(5) = 1)
@@ -198,7 +201,9 @@ class PardisoFactor:
         some of them afterwards, e.g. iparm(12) for a transposed solve)."""
         self._iparm_factored = self._iparm.copy()
         self._call(22, np.zeros((self.n, 1), dtype=self.dtype))
-        self.n_negative = int(self._iparm[22]) if self.mtype == -2 else None
+        # inertia: reported by LDL'; a Cholesky that completed has no negative pivot (PARDISO stops with
+        # error -4 at a non-positive one)
+        self.n_negative = int(self._iparm[22]) if self.mtype == -2 else (0 if self.mtype == 2 else None)
         self.n_perturbed = int(self._iparm[13])
         self.factor_nnz = int(self._iparm[17])
         if self.n_perturbed and not allow_perturbed:
@@ -252,9 +257,22 @@ class PardisoFactor:
                               "(-4: zero pivot, the matrix is singular; -2: out of memory)")
         return x
 
+    @property
+    def split_solves(self) -> bool:
+        """Whether this is a Cholesky factor A = P L L' P', with :meth:`forward` and :meth:`backward`."""
+        return self.mtype == 2
+
+    def forward(self, b: np.ndarray) -> np.ndarray:
+        """y = L^-1 P' b, the forward half of a Cholesky factor's solve (phase 331)."""
+        return np.ascontiguousarray(self._call(331, b))
+
+    def backward(self, y: np.ndarray) -> np.ndarray:
+        """x = P L^-T y, the backward half (phase 333): backward(forward(b)) = A^-1 b."""
+        return np.ascontiguousarray(self._call(333, y))
+
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
         """A^-1 b, or A^-T b with ``transpose`` (the same factor: iparm(12) = 2)."""
-        if not transpose or self.mtype in (-2, 6):
+        if not transpose or self.mtype in (-2, 2, 6):
             return np.ascontiguousarray(self._call(33, b))
         self._iparm[11] = 2
         try:
@@ -427,6 +445,19 @@ def choose_backend(requested="auto"):
     if requested not in ("pardiso", "superlu", "dense"):
         raise SolverError(f"unknown solver backend {requested!r}; expected auto, pardiso, superlu or dense")
     return requested
+
+
+def cholesky_factor(A: sp.spmatrix, backend="auto") -> PardisoFactor | None:
+    """PARDISO's Cholesky A = P L L' P' of a real symmetric sparse A, whose split solves give symmetric forms
+    such as L^-1 P' M P L^-T (:meth:`PardisoFactor.forward`, :meth:`PardisoFactor.backward`); None where
+    PARDISO is not the backend or A is not positive definite (the caller then factorizes as usual, and that
+    factorization's checks say what is wrong)."""
+    if callable(backend) or not sp.issparse(A) or np.iscomplexobj(A.data) or choose_backend(backend) != "pardiso":
+        return None
+    try:
+        return PardisoFactor(A, symmetric=True, positive_definite=True)
+    except SolverError:
+        return None
 
 
 def factorize(A, *, symmetric: bool, backend="auto", reuse: FillOrdering | None = None,
