@@ -9,9 +9,11 @@ fixed-interface modes (plus residual vectors), with
     {u_b; u_i} = T {u_b; q},   T = [[I, 0], [Psi_ib, Phi_iq]]
 
 - constraint modes  Psi_ib = -K_ii^-1 K_ib  (static shape of the interior for a unit boundary motion; K_ii is
-  factorized once and serves Psi, the residual vectors and the shift-invert eigen solve),
+  factorized once and serves Psi, the residual vectors and the eigen solve),
 - fixed-interface modes  K_ii Phi = M_ii Phi Omega^2,  mass-normalised Phi' M_ii Phi = I, kept up to a count
-  (``n_modes``) and/or a frequency (``cutoff_hz``),
+  (``n_modes``) and/or a frequency (``cutoff_hz``); above a few hundred interior DOF by Lanczos, on the
+  symmetric standard form C_s y = Omega^-2 y, C_s = L^-1 P' M_ii P L^-T, Phi = P L^-T y, where K_ii has a
+  Cholesky factor P L L' P' (PARDISO), else by generalized shift-invert on K_ii's LDL' or LU,
 - residual vectors (modal truncation augmentation, ``residual_dofs``): the static interior response to a unit
   load at each named interior DOF, R = K_ii^-1 F_i, made M-orthogonal to the kept modes
   (R <- R - Phi Phi' M_ii R), then made M-orthonormal among themselves and K-diagonal by the small eigen
