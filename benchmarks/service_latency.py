@@ -65,6 +65,15 @@ class Procs:
                 pass
 
 
+def drop_queue_keys(redis_url: str, queues: list[str]) -> None:
+    """Remove what the benchmark's queues left in Redis: each queue's list and the bindings kombu records
+    for it (``_kombu.binding.<queue>``, ``_kombu.binding_permanent.<queue>``)."""
+    import redis
+    rds = redis.Redis.from_url(redis_url)
+    for q in queues:
+        rds.delete(q, f"_kombu.binding.{q}", f"_kombu.binding_permanent.{q}")
+
+
 def pct(xs: list[float], q: float) -> float:
     xs = sorted(xs)
     return xs[min(len(xs) - 1, int(round(q / 100 * (len(xs) - 1))))]
@@ -264,7 +273,7 @@ def main() -> int:
                          f"{dt:.1f} s, {size / 1e6 / dt:.0f} MB/s; server peak RSS {vm_hwm_mib(server.pid):.0f} MiB"))
     finally:
         procs.stop_all()
-        rds.delete(queue)
+        drop_queue_keys(a.redis, [queue])
         shutil.rmtree(root, ignore_errors=True)
     cpus = os.cpu_count()
     print(f"\nfreefree service on loopback ({cpus} CPUs, Redis broker {a.redis})\n")

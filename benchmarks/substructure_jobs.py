@@ -42,7 +42,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from benchmarks.service_latency import Procs, free_port  # noqa: E402
+from benchmarks.service_latency import Procs, drop_queue_keys, free_port  # noqa: E402
 from cli.examples import write_launcher_job, write_shell_campaign_job, write_shell_launcher_job  # noqa: E402
 from freefree_client import Client  # noqa: E402
 from schemas.spec import parse_spec  # noqa: E402
@@ -143,12 +143,14 @@ def main() -> int:
     groups: list[tuple[int, str]] = []              # (workers, the API that feeds them)
     started: list[Procs] = []
     load: list[float] = []
+    queues: list[str] = []
     try:
         # one queue per row, each with its own API process and its workers (freefree worker --concurrency 1,
         # FREEFREE_WORKER_THREADS each), all warm and all on one data directory; the rows' jobs alternate, so
         # both see the same machine
         for workers in (1, 2):
-            env = {**base_env, "FREEFREE_QUEUE": f"freefree-bench-{workers}-{uuid.uuid4().hex[:8]}",
+            queues.append(f"freefree-bench-{workers}-{uuid.uuid4().hex[:8]}")
+            env = {**base_env, "FREEFREE_QUEUE": queues[-1],
                    "FREEFREE_WORKER_THREADS": str(args.threads)}
             procs, port = Procs(root, env), free_port()
             started.append(procs)
@@ -177,6 +179,7 @@ def main() -> int:
     finally:
         for procs in started:
             procs.stop_all()
+        drop_queue_keys(args.redis, queues)
     local = in_process(spec_path, args.threads)
     base = statistics.median(rows[(1, "first job")])
     print(f"{label} (fluid mesh {mesh}; {len(parts)} parts reduced in the job: {', '.join(parts)}), median of "

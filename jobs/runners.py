@@ -8,6 +8,7 @@ job (:func:`run_liquid`) write matrices that the caller stores (:mod:`jobs.store
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import platform
 import re
 import time
@@ -234,18 +235,28 @@ def run_liquid(spec: JobSpec, resolve: Resolver, output_dir: Optional[Path], *,
 
 
 def to_json_ready(obj):
-    """numpy scalars/arrays -> Python, for json.dumps."""
+    """numpy scalars/arrays -> Python, for json.dumps; NaN and infinities -> None (JSON has neither)."""
     if isinstance(obj, dict):
         return {k: to_json_ready(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [to_json_ready(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return to_json_ready(obj.tolist())
+        return _array_ready(obj)
     if isinstance(obj, np.generic):
         return to_json_ready(obj.item())
-    if isinstance(obj, float) and not np.isfinite(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def _array_ready(a: np.ndarray):
+    """An array as nested lists, a real one in one pass (None where it is not finite)."""
+    if a.dtype.kind in "biu":
+        return a.tolist()
+    if a.dtype.kind == "f":
+        finite = np.isfinite(a)
+        return a.tolist() if finite.all() else np.where(finite, a.astype(object), None).tolist()
+    return to_json_ready(a.tolist())
 
 
 def join_chunks(partials: list[dict]) -> dict:
