@@ -236,6 +236,11 @@ def run_liquid(spec: JobSpec, resolve: Resolver, output_dir: Optional[Path], *,
 
 def to_json_ready(obj):
     """numpy scalars/arrays -> Python, for json.dumps; NaN and infinities -> None (JSON has neither)."""
+    kind = type(obj)
+    if kind is float:                     # most of a result: curves and tables already in lists
+        return obj if math.isfinite(obj) else None
+    if kind is int or kind is str or obj is None:
+        return obj
     if isinstance(obj, dict):
         return {k: to_json_ready(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
