@@ -136,8 +136,13 @@ def test_api_sigkilled_in_a_burst_of_submissions_loses_no_job(redis_env, databas
         t0 = time.monotonic()
         def pending() -> int:                            # committed records whose send hangs behind the stall
             return sum(r["outbox"] == "pending" for r in st.iter_jobs())
-        while not proxy.stall.is_set() or pending() < 5:
+        # a send whose reply came back just before the stall may still be marking its record sent: kill only
+        # when five records are pending half a second after the stall, so that they all hang behind it
+        stalled_at = None
+        while stalled_at is None or time.monotonic() - stalled_at < 0.5 or pending() < 5:
             assert time.monotonic() - t0 < 60, (len(accepted), sum(1 for _ in st.iter_jobs()), pending())
+            if stalled_at is None and proxy.stall.is_set():
+                stalled_at = time.monotonic()
             time.sleep(0.01)
         os.killpg(serve.pid, signal.SIGKILL)
         serve.wait(10)
