@@ -40,7 +40,8 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
-    atomic_write_bytes(path, json.dumps(obj, indent=1, allow_nan=False).encode("utf-8"))
+    """obj as compact JSON (the C encoder: an indented dump takes twice as long and a third more space)."""
+    atomic_write_bytes(path, json.dumps(obj, separators=(",", ":"), allow_nan=False).encode("utf-8"))
 
 
 def _read_json(path: Path) -> Optional[dict]:
