@@ -12,8 +12,8 @@ fixed-interface modes (plus residual vectors), with
   factorized once and serves Psi, the residual vectors and the eigen solve),
 - fixed-interface modes  K_ii Phi = M_ii Phi Omega^2,  mass-normalised Phi' M_ii Phi = I, kept up to a count
   (``n_modes``) and/or a frequency (``cutoff_hz``); above a few hundred interior DOF by Lanczos, on the
-  symmetric standard form C_s y = Omega^-2 y, C_s = L^-1 P' M_ii P L^-T, Phi = P L^-T y, where K_ii has a
-  Cholesky factor P L L' P' (PARDISO), else by generalized shift-invert on K_ii's LDL' or LU,
+  symmetric standard form C_s y = Omega^-2 y, C_s = D^-1/2 L^-1 P' M_ii P L^-T D^-1/2, Phi = P L^-T D^-1/2 y
+  of K_ii's factor P L D L' P' (PARDISO, 1 x 1 pivots), else by generalized shift-invert on K_ii's factor,
 - residual vectors (modal truncation augmentation, ``residual_dofs``): the static interior response to a unit
   load at each named interior DOF, R = K_ii^-1 F_i, made M-orthogonal to the kept modes
   (R <- R - Phi Phi' M_ii R), then made M-orthonormal among themselves and K-diagonal by the small eigen
@@ -80,7 +80,7 @@ import scipy.sparse.linalg as spla
 from .dofsets import DofTable, describe_dof
 from .erd import rigid_body_vectors
 from .errors import InputError, SolverError
-from .factor import cholesky_factor, factorize
+from .factor import factorize
 from .threads import sequential_openblas
 
 TWO_PI = 2.0 * np.pi
@@ -196,15 +196,11 @@ def _dense(A) -> np.ndarray:
 
 
 def _interior_factor(K_ii: sp.csr_matrix, backend):
-    """The factor of K_ii: PARDISO's Cholesky where PARDISO is the backend and K_ii is positive definite (as it
-    is when the boundary restrains every rigid motion), whose split solves give the fixed-interface modes'
-    symmetric standard form (:func:`_sparse_fixed_interface_modes`); otherwise :func:`factorize`'s, whose
-    singularity and inertia checks name what is wrong."""
-    chol = cholesky_factor(K_ii, backend)
-    if chol is not None:
-        return chol
+    """The factor of K_ii, checked: a singular K_ii or one with negative pivots means the boundary does not
+    restrain every rigid motion. With PARDISO an LDL' with 1 x 1 pivots, K_ii = P L D L' P', whose split
+    solves give the fixed-interface modes' symmetric standard form (:func:`_sparse_fixed_interface_modes`)."""
     try:
-        factor = factorize(K_ii.tocsc(), symmetric=True, backend=backend)
+        factor = factorize(K_ii.tocsc(), symmetric=True, backend=backend, diagonal_pivots=True)
     except SolverError as exc:
         raise InputError(f"craig_bampton: K_ii is singular ({exc}): the boundary set does not restrain "
                          "every rigid-body motion of the substructure") from None
@@ -219,9 +215,10 @@ def _sparse_fixed_interface_modes(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, fact
     machine precision (ARPACK's default tol): a reduction is kept and reused, and the same part reduced by
     another process must give the same CB model to round-off.
 
-    With a Cholesky factor K_ii = P L L' P', the symmetric standard form
+    With a factor K_ii = P L D L' P' whose pivots D are positive and diagonal (the split solves of
+    PARDISO's LDL' with 1 x 1 pivots), the symmetric standard form
 
-        C_s y = nu y,   C_s = L^-1 P' M_ii P L^-T,   nu = 1 / lambda,   phi = P L^-T y
+        C_s y = nu y,   C_s = D^-1/2 L^-1 P' M_ii P L^-T D^-1/2,   nu = 1 / lambda,   phi = P L^-T D^-1/2 y
 
     costs one M_ii product and one pass over the factor per Lanczos step; the generalized shift-invert mode
     (C = K_ii^-1 M_ii in the M_ii-inner product), used with any other factor, needs about three M_ii products

@@ -139,7 +139,7 @@ class PardisoFactor:
 
     def __init__(self, A: sp.spmatrix, symmetric: bool, allow_perturbed: bool = False,
                  reuse: FillOrdering | None = None, share: "PardisoFactor | None" = None,
-                 positive_definite: bool = False):
+                 diagonal_pivots: bool = False):
         self._fn = _mkl_pardiso()
         self.dtype = np.complex128 if np.iscomplexobj(A.data if sp.issparse(A) else A) else np.float64
         A = sp.csr_matrix(A, dtype=self.dtype)
@@ -153,13 +153,12 @@ class PardisoFactor:
         if self.dtype == np.complex128:
             self.mtype = 6 if symmetric else 13        # complex symmetric (not Hermitian) / nonsymmetric
         else:
-            # a real symmetric positive definite matrix may take the Cholesky A = P L L' P' (mtype 2), whose
-            # forward and backward halves are solves of their own (:meth:`forward`, :meth:`backward`)
-            self.mtype = (2 if positive_definite else -2) if symmetric else 11
+            self.mtype = -2 if symmetric else 11
         self._data = np.ascontiguousarray(A.data)
         self._ia = (A.indptr + 1).astype(np.int32)
         self._ja = (A.indices + 1).astype(np.int32)
         self._mnum, self._owner, self._sibling = 1, None, None
+        self._diagonal_pivots, self._d_inv_sqrt = False, None
         placed = None if share is None else share._values_on_pattern(self)
         self.symbolic_shared = placed is not None
         if self.symbolic_shared:
@@ -172,8 +171,13 @@ class PardisoFactor:
         self._iparm[1] = 2      # METIS nested dissection ordering
         self._iparm[7] = 0      # no iterative refinement: each solve is one pass over the factor
         self._iparm[9] = 13     # pivot perturbation 1e-13 (K - sigma M is positive definite here)
-        self._iparm[10] = 0 if self.mtype in (-2, 2) else 1   # scaling and weighted matching, except for
-        self._iparm[12] = 0 if self.mtype in (-2, 2) else 1   # the real symmetric (positive definite) cases
+        self._iparm[10] = 0 if self.mtype == -2 else 1   # scaling and weighted matching, except for the
+        self._iparm[12] = 0 if self.mtype == -2 else 1   # real symmetric (positive definite here) case
+        # 1 x 1 pivots only (iparm(21) = 0, no Bunch-Kaufman 2 x 2 blocks): D is diagonal, which the split
+        # solves need; stable for the positive definite matrices they are asked for (a negative pivot shows)
+        self._diagonal_pivots = diagonal_pivots and self.mtype == -2
+        if self._diagonal_pivots:
+            self._iparm[20] = 0
         self._iparm[17] = -1    # report nnz(factor)
         # a real symmetric matrix keeps its METIS ordering (iparm(5) = 2: returned in perm) for the next
         # factorization of a pattern within this one, or takes the one given (iparm(5) = 1)
@@ -201,13 +205,16 @@ class PardisoFactor:
         some of them afterwards, e.g. iparm(12) for a transposed solve)."""
         self._iparm_factored = self._iparm.copy()
         self._call(22, np.zeros((self.n, 1), dtype=self.dtype))
-        # inertia: reported by LDL'; a Cholesky that completed has no negative pivot (PARDISO stops with
-        # error -4 at a non-positive one)
-        self.n_negative = int(self._iparm[22]) if self.mtype == -2 else (0 if self.mtype == 2 else None)
+        self.n_negative = int(self._iparm[22]) if self.mtype == -2 else None
         self.n_perturbed = int(self._iparm[13])
         self.factor_nnz = int(self._iparm[17])
         if self.n_perturbed and not allow_perturbed:
             raise SolverError(f"PARDISO perturbed {self.n_perturbed} pivots: the matrix is singular or nearly so")
+        self._d_inv_sqrt = None
+        if self._diagonal_pivots and self.n_negative == 0:
+            d_inv = self._call(332, np.ones(self.n))      # D^-1 1: the pivots' inverses, in the factor's order
+            if np.all(d_inv > 0):
+                self._d_inv_sqrt = np.sqrt(d_inv)
 
     def _values_on_pattern(self, other: "PardisoFactor") -> np.ndarray | None:
         """``other``'s values (not yet factorized) placed on this factor's pattern, explicit zeros where it has
@@ -259,20 +266,33 @@ class PardisoFactor:
 
     @property
     def split_solves(self) -> bool:
-        """Whether this is a Cholesky factor A = P L L' P', with :meth:`forward` and :meth:`backward`."""
-        return self.mtype == 2
+        """Whether :meth:`forward` and :meth:`backward` are available: an LDL' of a positive definite matrix
+        with 1 x 1 pivots (``diagonal_pivots``), A = P L D L' P' = (P L D^1/2)(P L D^1/2)'."""
+        return self._d_inv_sqrt is not None
+
+    def _split_phase(self, phase: int, v: np.ndarray) -> np.ndarray:
+        """One of the split phases (331 forward, 333 backward) on a vector or on each column of a block: with
+        more than one right-hand side they returned wrong columns after the first (MKL 2026.2, LDL')."""
+        v = np.asarray(v, dtype=float)
+        if v.ndim == 1:
+            return self._call(phase, v)
+        return np.column_stack([self._call(phase, np.ascontiguousarray(v[:, j])) for j in range(v.shape[1])]) \
+            if v.shape[1] else np.zeros_like(v)
+
+    def _scaled(self, v: np.ndarray) -> np.ndarray:
+        return self._d_inv_sqrt * v if v.ndim == 1 else self._d_inv_sqrt[:, None] * v
 
     def forward(self, b: np.ndarray) -> np.ndarray:
-        """y = L^-1 P' b, the forward half of a Cholesky factor's solve (phase 331)."""
-        return np.ascontiguousarray(self._call(331, b))
+        """y = D^-1/2 L^-1 P' b, the forward half of a solve (phase 331, then the pivots' scaling)."""
+        return np.ascontiguousarray(self._scaled(self._split_phase(331, b)))
 
     def backward(self, y: np.ndarray) -> np.ndarray:
-        """x = P L^-T y, the backward half (phase 333): backward(forward(b)) = A^-1 b."""
-        return np.ascontiguousarray(self._call(333, y))
+        """x = P L^-T D^-1/2 y, the backward half (phase 333): backward(forward(b)) = A^-1 b."""
+        return np.ascontiguousarray(self._split_phase(333, self._scaled(np.asarray(y, dtype=float))))
 
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
         """A^-1 b, or A^-T b with ``transpose`` (the same factor: iparm(12) = 2)."""
-        if not transpose or self.mtype in (-2, 2, 6):
+        if not transpose or self.mtype in (-2, 6):
             return np.ascontiguousarray(self._call(33, b))
         self._iparm[11] = 2
         try:
@@ -447,27 +467,15 @@ def choose_backend(requested="auto"):
     return requested
 
 
-def cholesky_factor(A: sp.spmatrix, backend="auto") -> PardisoFactor | None:
-    """PARDISO's Cholesky A = P L L' P' of a real symmetric sparse A, whose split solves give symmetric forms
-    such as L^-1 P' M P L^-T (:meth:`PardisoFactor.forward`, :meth:`PardisoFactor.backward`); None where
-    PARDISO is not the backend or A is not positive definite (the caller then factorizes as usual, and that
-    factorization's checks say what is wrong)."""
-    if callable(backend) or not sp.issparse(A) or np.iscomplexobj(A.data) or choose_backend(backend) != "pardiso":
-        return None
-    try:
-        return PardisoFactor(A, symmetric=True, positive_definite=True)
-    except SolverError:
-        return None
-
-
 def factorize(A, *, symmetric: bool, backend="auto", reuse: FillOrdering | None = None,
-              share: Factor | None = None) -> Factor:
+              share: Factor | None = None, diagonal_pivots: bool = False) -> Factor:
     """Factorize A once; ``solve`` then costs one pass over the factor per right-hand-side block.
     ``backend``: a name (:func:`choose_backend`) or a callable ``(A, symmetric) -> Factor`` (the benchmarks'
     other candidates). ``reuse``: the fill ordering of an earlier factorization (``factor.fill_ordering``),
     taken when it covers A's pattern (:class:`FillOrdering`), computed anew otherwise. ``share``: a live
     PARDISO factor of a matrix of A's exact pattern, whose symbolic analysis A's factor then shares
-    (:class:`PardisoFactor`)."""
+    (:class:`PardisoFactor`). ``diagonal_pivots``: a PARDISO LDL' with 1 x 1 pivots, whose split solves
+    (``factor.split_solves``) give symmetric forms such as D^-1/2 L^-1 P' M P L^-T D^-1/2."""
     if callable(backend):
         return backend(A, symmetric)
     if not sp.issparse(A):
@@ -476,5 +484,6 @@ def factorize(A, *, symmetric: bool, backend="auto", reuse: FillOrdering | None 
     if name == "dense":
         return DenseFactor(A.toarray(), symmetric)
     if name == "pardiso":
-        return PardisoFactor(A, symmetric, reuse=reuse, share=share if isinstance(share, PardisoFactor) else None)
+        return PardisoFactor(A, symmetric, reuse=reuse, share=share if isinstance(share, PardisoFactor) else None,
+                             diagonal_pivots=diagonal_pivots)
     return SuperLUFactor(A, symmetric, reuse=reuse)

@@ -1,19 +1,18 @@
-"""PARDISO's Cholesky with split solves, and the fixed-interface modes of a Craig-Bampton reduction in the
-symmetric standard form it gives, against LDL' with the generalized shift-invert mode and dense LAPACK."""
+"""PARDISO's LDL' with 1 x 1 pivots and its split solves, and the fixed-interface modes of a Craig-Bampton
+reduction in the symmetric standard form they give, against the generalized shift-invert mode and LAPACK."""
 import numpy as np
 import pytest
-import scipy.linalg as la
 import scipy.sparse as sp
 
 import freefree.cb as cbmod
 from benchmarks.models import hex_block
 from freefree.cb import craig_bampton
 from freefree.errors import InputError
-from freefree.factor import available_backends, cholesky_factor, pardiso_available
+from freefree.factor import available_backends, factorize, pardiso_available
 
 from .test_cb import BOUNDARY, stick
 
-pytestmark = pytest.mark.skipif(not pardiso_available(), reason="PARDISO (pypardiso + MKL) is not installed")
+PARDISO = pytest.mark.skipif(not pardiso_available(), reason="PARDISO (pypardiso + MKL) is not installed")
 
 
 @pytest.fixture(scope="module")
@@ -21,27 +20,29 @@ def block():
     return hex_block(3, 3, 8)
 
 
+@PARDISO
 def test_forward_and_backward_halves_compose_to_the_solve(block):
     A = (block.K + 1.0e3 * block.M).tocsr()               # positive definite
-    F = cholesky_factor(A)
-    assert F is not None and F.split_solves and F.n_negative == 0
+    F = factorize(A, symmetric=True, backend="pardiso", diagonal_pivots=True)
+    assert F.split_solves and F.n_negative == 0
     rng = np.random.default_rng(3)
-    b = rng.standard_normal((A.shape[0], 2))
-    x = F.backward(F.forward(b))
-    np.testing.assert_allclose(x, F.solve(b), rtol=1e-10, atol=1e-14 * np.abs(x).max())
-    assert np.abs(A @ x - b).max() < 1e-12 * abs(A).max() * np.abs(x).max()     # backward error
-    # L^-1 P' M P L^-T is symmetric: u' C w = w' C u
+    for b in (rng.standard_normal(A.shape[0]), rng.standard_normal((A.shape[0], 2))):
+        x = F.backward(F.forward(b))
+        np.testing.assert_allclose(x, F.solve(b), rtol=1e-10, atol=1e-14 * np.abs(x).max())
+        assert np.abs(A @ x - b).max() < 1e-12 * abs(A).max() * np.abs(x).max()     # backward error
+    # D^-1/2 L^-1 P' M P L^-T D^-1/2 is symmetric: u' C w = w' C u
     u, w = rng.standard_normal((2, A.shape[0]))
     C = lambda v: F.forward(block.M @ F.backward(v))     # noqa: E731
     assert abs(u @ C(w) - w @ C(u)) <= 1e-12 * abs(u @ C(w))
 
 
-def test_no_cholesky_of_an_indefinite_or_singular_matrix_nor_on_another_backend(block):
-    assert cholesky_factor(sp.csr_matrix(np.array([[2.0, 1, 0], [1, -3, 1], [0, 1, 2]]))) is None
-    assert cholesky_factor(sp.csr_matrix(np.array([[1.0, 1, 0], [1, 1, 0], [0, 0, 2]]))) is None
+@PARDISO
+def test_no_split_solves_for_an_indefinite_matrix_nor_by_default(block):
     A = (block.K + 1.0e3 * block.M).tocsr()
-    assert cholesky_factor(A, backend="superlu") is None
-    assert cholesky_factor(A.toarray()) is None
+    assert not factorize(A, symmetric=True, backend="pardiso").split_solves
+    indefinite = factorize(sp.csr_matrix(np.array([[2.0, 1, 0], [1, -3, 1], [0, 1, 2]])), symmetric=True,
+                           backend="pardiso", diagonal_pivots=True)
+    assert indefinite.n_negative == 1 and not indefinite.split_solves
 
 
 @pytest.mark.parametrize("backend", [b for b in available_backends() if b != "dense"])
@@ -51,10 +52,11 @@ def test_an_unrestrained_boundary_is_still_named(backend):
         craig_bampton(b.stiffness, b.mass, b.dofs, [(1, 1), (1, 2), (1, 3)], n_modes=3, backend=backend)
 
 
+@PARDISO
 def test_standard_form_modes_equal_the_generalized_mode_and_lapack(monkeypatch):
-    """The same reduction three ways: the sparse path on the Cholesky (standard form), the sparse path on
-    LDL' (generalized shift-invert), and dense LAPACK eigh(M_ii, K_ii) (this stick's K_ii has a condition
-    number near 1e12: the three agree to about 1e-8 in its lowest modes, to round-off in the others)."""
+    """The same reduction three ways: the sparse path on the split solves (standard form), the sparse path on
+    an LDL' without them (generalized shift-invert), and dense LAPACK eigh(M_ii, K_ii). This stick's K_ii
+    has a condition number near 1e12: the three agree to about 1e-8 in its lowest modes."""
     b = stick(n_el=100)
     run = lambda: craig_bampton(b.stiffness, b.mass, b.dofs, BOUNDARY, cutoff_hz=1000.0, backend="pardiso")  # noqa: E731
     dense = run()
@@ -64,7 +66,8 @@ def test_standard_form_modes_equal_the_generalized_mode_and_lapack(monkeypatch):
     monkeypatch.setattr(cbmod, "_sparse_fixed_interface_modes",
                         lambda K, M, f, k: used.append(f.split_solves) or real(K, M, f, k))
     standard = run()
-    monkeypatch.setattr(cbmod, "cholesky_factor", lambda A, backend="auto": None)
+    real_factorize = cbmod.factorize
+    monkeypatch.setattr(cbmod, "factorize", lambda A, **kw: real_factorize(A, **{**kw, "diagonal_pivots": False}))
     generalized = run()
     assert used and used[0] is True and used[-1] is False
     assert dense.n_modes == standard.n_modes == generalized.n_modes > 5
