@@ -293,6 +293,27 @@ def absolute_shapes(q: np.ndarray, X: sp.csr_matrix, m_rows: np.ndarray, rows: n
     return np.asarray(X[rows] @ xr) + xn_rows
 
 
+# a rigid motion X_j is force-free when max|K X_j| <= RIGID_STIFFNESS_TOL max|K| max|X_j| (round-off of a
+# structure's K X is about eps times that scale; a liquid's gravity stiffness, or a spring to ground, is far above)
+RIGID_STIFFNESS_TOL = 1e-9
+# a singular value of an orthonormal basis of rigid motions restricted to some DOF below this: those DOF do not
+# see the motion (round-off is about 1e-16; a motion seen at one grid of a 10^5-grid part is above 1e-7)
+UNSEEN_MOTION_TOL = 1e-10
+
+
+def stressed_rigid_motions(K: sp.spmatrix, X: np.ndarray) -> np.ndarray:
+    """For each column of X (rigid motions), whether K does not leave it force-free (see RIGID_STIFFNESS_TOL)."""
+    KX = np.abs(np.asarray(K @ X)).max(axis=0, initial=0.0)
+    k_max = float(np.abs(K.data).max(initial=0.0)) if sp.issparse(K) else float(np.abs(K).max(initial=0.0))
+    return KX > RIGID_STIFFNESS_TOL * k_max * np.maximum(np.abs(X).max(axis=0, initial=0.0), 1e-300)
+
+
+def _motion_terms(v: np.ndarray, components: Sequence[int]) -> str:
+    """A combination of rigid motions, largest coefficient 1: "+1 x T1 -0.5 x R3"."""
+    v = v / v[np.argmax(np.abs(v))]
+    return " ".join(f"{v[j]:+.3g} x {COMPONENT_NAMES[c]}" for j, c in enumerate(components) if abs(v[j]) > 1e-9)
+
+
 def free_rigid_motion(X: sp.csr_matrix, c_rows: np.ndarray, components: Sequence[int],
                       dofs: DofTable) -> str | None:
     """None if the c-set restrains every rigid motion (X_cr has rank R); else a description of the
@@ -304,9 +325,32 @@ def free_rigid_motion(X: sp.csr_matrix, c_rows: np.ndarray, components: Sequence
         if s.size and s[-1] > 1e-9 * max(s[0], 1.0):
             return None
     _, s, vt = np.linalg.svd(np.vstack([Xc, np.zeros((max(R - Xc.shape[0], 0), R))]))
-    v = vt[-1]
-    v = v / v[np.argmax(np.abs(v))]
-    terms = [f"{v[j]:+.3g} x {COMPONENT_NAMES[c]}" for j, c in enumerate(components) if abs(v[j]) > 1e-9]
-    return " ".join(terms)
+    return _motion_terms(vt[-1], components)
+
+
+def unrestrained_rigid_motion(K: sp.spmatrix, dofs: DofTable, fixed: np.ndarray,
+                              point: Sequence[float] = (0.0, 0.0, 0.0)) -> str | None:
+    """None if fixing the DOF rows ``fixed`` stops every rigid motion that K leaves force-free; else that
+    motion, as rigid-body components about ``point`` (a Craig-Bampton boundary that leaves one free makes
+    K_ii singular, whatever the sign round-off gives its last pivot).
+
+    With X_f the force-free rigid motions that move the model (K X_f = 0, X_f != 0) and Q an orthonormal
+    basis of their span (X_f = U S V', Q = U), a null vector c of Q_fixed is a motion v = Q c that vanishes
+    on the fixed DOF and costs no strain energy: K_ii v_i = 0 on the other DOF."""
+    X = rigid_body_vectors(dofs, point).toarray()
+    cols = np.flatnonzero(~stressed_rigid_motions(K, X) & (np.abs(X).max(axis=0, initial=0.0) > 0))
+    if not cols.size:
+        return None
+    U, s, Vt = np.linalg.svd(X[:, cols], full_matrices=False)
+    keep = s > UNSEEN_MOTION_TOL * s[0]
+    Qf = U[fixed][:, keep]
+    r = int(keep.sum())
+    s_fixed = np.linalg.svd(Qf, compute_uv=False) if Qf.shape[0] >= r else np.zeros(0)
+    if s_fixed.size == r and s_fixed[-1] > UNSEEN_MOTION_TOL:
+        return None
+    c = np.linalg.svd(np.vstack([Qf, np.zeros((max(r - Qf.shape[0], 0), r))]))[2][-1]
+    a = np.zeros(6)
+    a[cols] = Vt[keep].T @ (c / s[keep])          # X_f a = Q c
+    return _motion_terms(a, (1, 2, 3, 4, 5, 6))
 
 

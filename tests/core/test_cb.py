@@ -4,9 +4,11 @@ import pytest
 import scipy.linalg as la
 
 from freefree.builders.beam3d import beam3d
-from freefree.cb import MODAL_GRID_BASE, assemble, craig_bampton
-from freefree.erd import rigid_body_vectors
+from freefree.assembly import assemble
+from freefree.cb import MODAL_GRID_BASE, craig_bampton
+from freefree.erd import rigid_body_vectors, unrestrained_rigid_motion
 from freefree.errors import InputError
+from freefree.factor import available_backends
 from freefree.modelcheck import check_cb, check_model, free_free_frequencies
 
 BOUNDARY = [(1, c) for c in range(1, 7)]
@@ -218,6 +220,44 @@ def test_bad_inputs_name_the_problem(beam):
                       backend="dense")
     with pytest.raises(InputError, match="grid 99"):
         craig_bampton(beam.stiffness, beam.mass, beam.dofs, [(99, 1)])
+
+
+@pytest.mark.parametrize("n_el", [10, 24, 100, 200])
+@pytest.mark.parametrize("free", [4, 5, 6])
+@pytest.mark.parametrize("backend", [b for b in available_backends() if b != "dense"] + ["dense"])
+def test_a_boundary_that_leaves_one_rotation_free_is_refused_on_every_backend(n_el, free, backend):
+    """Grid 1 (the stick's foot, at the origin) fixed in five of its six components: the stick turns freely
+    about the sixth's axis through grid 1, K_ii is singular, and round-off decides the sign of its last
+    pivot (these sticks' LDL' pivots and LAPACK's eigenvalues came out either way, about 1e-8 rad^2/s^2).
+    The boundary's rigid motions decide it instead, whatever the factor."""
+    b = stick(n_el=n_el)
+    axis = "xyz"[free - 4]
+    with pytest.raises(InputError, match=rf"does not restrain the rigid-body motion \+1 x rotation about {axis} "):
+        craig_bampton(b.stiffness, b.mass, b.dofs, [(1, c) for c in range(1, 7) if c != free], n_modes=3,
+                      backend=backend)
+
+
+def test_unrestrained_motion_is_named_about_the_point_and_a_spring_to_ground_restrains_it(beam):
+    foot = beam.dofs.indices([(1, c) for c in (1, 2, 3, 5, 6)])
+    # the free motion, a rotation about x through grid 1 (the origin), about p = (0, 0, 5): the rotation
+    # about x through p plus the translation e_x x p = (0, -5, 0), scaled so that its largest term is +1
+    assert unrestrained_rigid_motion(beam.stiffness, beam.dofs, foot, (0.0, 0.0, 5.0)) == \
+        "+1 x translation y -0.2 x rotation about x"
+    assert unrestrained_rigid_motion(beam.stiffness, beam.dofs, beam.dofs.indices(BOUNDARY)) is None
+    # a torsion spring to ground at the tip: rotation about x is no longer force-free, K_ii is regular, and
+    # the same boundary gives the fixed-interface modes of the stick on its pinned foot and the spring (the
+    # stressed rotation also joins q as a residual vector, as a liquid's tilt does)
+    K = beam.stiffness.tolil()
+    tip = beam.dofs.indices([(25, 4)])[0]
+    K[tip, tip] += 1.0e6
+    K = K.tocsr()
+    assert unrestrained_rigid_motion(K, beam.dofs, foot) is None
+    cb = craig_bampton(K, beam.mass, beam.dofs, [(1, c) for c in (1, 2, 3, 5, 6)], n_modes=4)
+    i = np.setdiff1d(np.arange(beam.dofs.size), foot)
+    lam = la.eigh(K.toarray()[np.ix_(i, i)], beam.mass.toarray()[np.ix_(i, i)], eigvals_only=True)[:4]
+    assert cb.n_modes == 4
+    np.testing.assert_allclose(cb.eigenvalues[:4], lam, rtol=1e-8)
+    assert lam[0] > 1.0
 
 
 # ---- assembly -----------------------------------------------------------------------------------
