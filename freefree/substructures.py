@@ -2,7 +2,7 @@
 
 The job path of the paper's launcher workflow: each substructure is a full model in absolute coordinates
 (optionally reduced to a CB model here) or a CB model as received; :func:`assemble_system` joins them at the
-grids they share (:func:`freefree.cb.assemble`) into one :class:`freefree.analysis.Model` on which the ERD
+grids they share (:func:`freefree.assembly.assemble`) into one :class:`freefree.analysis.Model` on which the ERD
 transformation, pendulum-mode control, the eigen solve and the frequency response run unchanged. The
 modal coordinates q of a CB model are scalar points (component 0): rigid motion does not move them, so the
 system's geometric rigid-body vectors X_nr are zero there and the ERD transformation is consistent (the
@@ -43,7 +43,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .analysis import CORRECTION, Model
-from .cb import Assembly, CBModel, Substructure, assemble, cb_from_matrices, craig_bampton
+from .assembly import Assembly, Substructure, assemble
+from .cb import CBModel, cb_from_matrices, craig_bampton
 from .dofsets import DofTable, describe_dof
 from .erd import rigid_body_vectors
 from .modes import fluid_mass_blocks

@@ -9,7 +9,7 @@ Parts (:func:`vehicle_parts`)
 - "core": everything else of the vehicle, the core's beams (aft skirt, intertank, forward skirt and upper
   composite), the boosters with their attachments and the payload ring's arms.
 
-The parts are the builder's own :class:`freefree.cb.Substructure` lists grouped, so the assembly of the parts
+The parts are the builder's own :class:`freefree.assembly.Substructure` lists grouped, so the assembly of the parts
 (unreduced) is the builder's vehicle: every element, lumped mass and prestress matrix sits in exactly one part
 (the spiders carry no mass, and the beam nodes the tanks hang on belong to the core's beams alone), and the
 liquids act only on their own tank's wall grids.
@@ -49,7 +49,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Mapping, Optional, Sequence
 
-from ..cb import Substructure, assemble
+from ..assembly import Substructure, assemble
 from ..fluids import merge
 from ..formats.drawing import Drawing
 from ..substructures import ReduceSettings, SubstructureInput

@@ -11,11 +11,11 @@ Load path and prestress (dead loads, case "dead")
 The core is a stick of stations z_j (beam nodes) with node masses m_j; each tank's structure and liquid
 enter as load-only masses at its bottom station (their weight reaches the stick there). With the core
 thrust T_c at z = 0 and the boosters' net forces 2 P at the forward attachment (P = T_b - m_b a,
-:func:`freefree.builders.launcher.booster_axial_forces`), the axial force of the stick is
+:func:`freefree.builders.axial_loads.booster_axial_forces`), the axial force of the stick is
 
     N(z) = a (mass above z) - (external forces applied above z)          (compression > 0)
 
-(:func:`freefree.builders.launcher.axial_force_distribution`); the beams (aft skirt, intertank, forward skirt
+(:func:`freefree.builders.axial_loads.axial_force_distribution`); the beams (aft skirt, intertank, forward skirt
 and upper composite) carry it with K^g_dead = K^g(N_e). A tank carries N_top, what the beam node at its top
 station puts into its top ring (the stick's N just below that station: the compression above plus that node's
 weight), from its top ring down to its bottom ring, plus its own inertia and the hydrostatic pressure of its
@@ -77,14 +77,15 @@ from typing import Sequence
 import numpy as np
 
 from ..analysis import ErdSettings, Model
-from ..cb import Assembly, Substructure, assemble
+from ..assembly import Assembly, Substructure, assemble
 from ..fluids import MergedModel, merge, wall_mesh_liquid
 from ..formats.drawing import Drawing
 from ..substructures import ReduceSettings, SubstructureInput, interface_force_otm
+from .axial_loads import _node_at
 from .beam3d import beam3d
 from .launcher import (ATTACH_FWD, BOOSTER_FIRST, CORE_ENGINE, CORE_THRUST, E_AL, EQUIPMENT_BAY, G0, G_AL, G_LOAD,
                        MU_UPPER, N_BOOSTERS, PAYLOAD_CUTOFF_HZ, R_CORE, RING_GRIDS, T_CORE, UPPER_STAGE, Payload,
-                       PayloadDesign, _lumped_grids, _lumped_node_masses, _node_at, _sub, _with_follower,
+                       PayloadDesign, _lumped_grids, _lumped_node_masses, _sub, _with_follower,
                        booster_load_path, booster_parts, chain_drawing, payload_cb, stiff_connection, tube)
 from .shell_tank import (ClosedTank, Material, TankMesh, closed_tank_mesh, closed_tank_prestress,
                          sandwich_plate, tank_rigid_mass)

@@ -1,10 +1,10 @@
-"""Generic launcher (issue 6): axial force distribution, assembled model checks, pendulum modes and control."""
+"""Generic launcher: axial force distribution, assembled model checks, pendulum modes and control."""
 import numpy as np
 import pytest
 
 from freefree.analysis import CaseSpec, EigenSettings, analyse_case, prepare
-from freefree.builders.launcher import (LEG_HEIGHT, axial_force_distribution, booster_axial_forces,
-                                        generic_launcher, stiff_connection)
+from freefree.builders.axial_loads import axial_force_distribution, booster_axial_forces
+from freefree.builders.launcher import LEG_HEIGHT, generic_launcher, stiff_connection
 from freefree.erd import rigid_body_vectors
 from freefree.errors import InputError
 from freefree.modelcheck import check_cb, check_model

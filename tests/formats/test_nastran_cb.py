@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from freefree.cb import assemble
+from freefree.assembly import assemble
 from freefree.errors import InputError
 from freefree.formats.nastran import extseout_dofs, parse_real, read_bulk, read_cards, read_extseout_cb
 from freefree.modelcheck import check_cb, free_free_frequencies
