@@ -92,8 +92,8 @@ def main() -> None:
     q = [s["cb"]["n_modes"] for s in reduced.summaries.values()]
     print(f"two-block column {a.elements} elements: {n_full} DOF; CB system {n_cb} DOF "
           f"({len(plane)} interface DOF, fixed-interface modes below {a.cutoff_hz:g} Hz: {q[0]} + {q[1]})")
-    print(f"| step | seconds | note")
-    print(f"|---|---|---|")
+    print("| step | seconds | note")
+    print("|---|---|---|")
     print(f"| whole: assemble | {t_asm:.2f} | |")
     print(f"| whole: {len(CASES)} cases (ERD, control, {a.modes} modes, Lanczos) | {t_whole:.2f} | |")
     print(f"| CB: reduce both blocks once, assemble | {t_red:.2f} | |")

@@ -1,6 +1,6 @@
 """``freefree example``: write the inputs and job specs of the examples into a folder.
 
-The launcher (issue 6) as the paper's workflow through a job: two substructures, "vehicle" (the wet
+The launcher as the paper's workflow through a job: two substructures, "vehicle" (the wet
 launcher without the payload: core stage, LOX and LH2 liquids on the core's cross-sections, boosters,
 upper composite, ring arms; full, with its free-surface f-set) and "payload" (the payload frame, full, with
 a ``reduce`` block: the job reduces it to a Craig-Bampton model on its 4-grid interface ring; the reduce job

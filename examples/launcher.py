@@ -1,4 +1,4 @@
-"""Generic launcher in flight (issue 6): pendulum modes, control, payload interface force.
+"""Generic launcher in flight: pendulum modes, control, payload interface force.
 
 The model is :func:`freefree.builders.launcher.generic_launcher` (inputs table in its module docstring): a
 core stage with a LOX tank above an LH2 tank (liquids riding on the core's cross-sections), two strap-on

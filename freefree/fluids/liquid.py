@@ -5,7 +5,7 @@ checks and mesh, wall flux, condensed mass, exact volume constraint).
 Unknowns
 --------
 - w: the 6 DOF (translations 1-3, rotations 4-6) of the structural grid the rigid tank rides on
-  (coupling (1) of issue 5);
+  (coupling (1));
 - f: the absolute vertical displacements eta_i of free-surface points (new grids, component 3).
 
 Kinetic energy (mass matrix, ABSOLUTE coordinates)

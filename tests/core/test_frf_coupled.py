@@ -4,7 +4,6 @@ defective case, the singular grid frequency, the choice of the solver."""
 import numpy as np
 import pytest
 
-from freefree import frf
 from freefree.errors import InputError
 from freefree.frf import coupled
 from freefree.frf.modal import ModalBasis, ModalResponse
