@@ -311,10 +311,13 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> C
         if operator is not None:
             operator = operator.with_rr(K, erd_model.M)
     out["rigid_subspace_eigenvalues"] = None if lam_rr is None else lam_rr.tolist()
+    # controlled: the rigid-body modes {I; phi_mr} are null vectors of K, deflated from a sparse solve
+    rigid = np.vstack([np.eye(K.n_r), phi]) if case.control and symmetric else None
     sol = lowest_modes(K, erd_model.M, eigen.n_modes, symmetric=symmetric, lambda_rr=lam_rr,
                        shift_hz=eigen.shift_hz, method=eigen.method, backend=eigen.backend, tol=eigen.tol,
                        operator=operator, left_vectors=eigen.left_vectors, algorithm=eigen.algorithm,
-                       block=eigen.block_size, threads=eigen.threads, ordering=erd_model.fill_ordering)
+                       block=eigen.block_size, threads=eigen.threads, ordering=erd_model.fill_ordering,
+                       null_vectors=rigid)
     # the shifted factor (one more per shift retry), plus a direct one of K_mm unless phi_mr came from it
     shifted = 0 if sol.solver.get("method") in ("dense", "dense-general") else \
         1 + int(sol.solver.get("shift_retries", 0))

@@ -22,7 +22,9 @@ so every application of C costs one pass over the factor of A_mm, for a block of
 purified by one more pass and their values taken from a Rayleigh-Ritz in the M-inner product
 (:func:`refined_ritz`). A nonsymmetric K (follower prestress) is solved the same way on one LU of A_mm,
 its left modes by transposed solves with the same factor (:func:`_general_shift_invert`); LAPACK's ggev
-(every pair) only for small systems or when most modes are asked for.
+(every pair) only for small systems or when most modes are asked for. A controlled symmetric system's
+rigid-body modes {I; phi_mr}, exact null vectors of K, are deflated from the Krylov solve and taken by
+Rayleigh-Ritz (:mod:`freefree.deflation`).
 
 Dense path (small symmetric models): LAPACK on the same shifted pencil, eigh(M, A), nu = 1/(lambda - sigma).
 Eigenvalues are lambda = sigma + 1/nu of the shifted pencil (accurate to about eps |sigma| for the
@@ -40,6 +42,7 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import linear_sum_assignment
 from threadpoolctl import threadpool_limits
 
+from .deflation import DeflatedShiftInvert, RigidDeflation
 from .erd import Bordered
 from .errors import InputError, SolverError
 from .factor import FillOrdering, check_memory, choose_backend, factorize
@@ -240,10 +243,11 @@ def _dense_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, max_tries: 
 
 def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: str, tol: float,
                       max_tries: int, settings: "KrylovSettings", operator: "BorderedShiftInvert | None" = None,
-                      ordering: FillOrdering | None = None):
+                      ordering: FillOrdering | None = None, null_vectors: np.ndarray | None = None):
     """Shift-invert on (K - sigma M)^-1 M, the shift lowered until the Sturm count finds no eigenvalue
-    below it (each new factorization on the fill ordering of the one before). Returns (lambda, V, sigma,
-    operator, tries, solver record)."""
+    below it (each new factorization on the fill ordering of the one before). ``null_vectors``: known exact
+    null vectors of K (a controlled system's rigid-body modes), deflated from the Krylov solve
+    (:mod:`freefree.deflation`). Returns (lambda, V, sigma, operator, tries, solver record)."""
     for attempt in range(max_tries):
         if operator is not None and attempt == 0:
             op, sigma = operator, operator.sigma
@@ -253,21 +257,36 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
         if op.n_negative:                      # Sturm count: eigenvalues below the shift
             sigma = sigma - 2.0 * abs(sigma) - 1.0
             continue
-        n = K.shape[0]
-        if settings.algorithm == "arpack":
-            with sequential_openblas():     # the Krylov loop's dense products on one thread, PARDISO on its own
-                lam, V, record = _arpack_symmetric(K, M, op, k, sigma, tol or DEFAULT_TOL, settings.ncv)
+        deflation = None if null_vectors is None else RigidDeflation.of(K, M, null_vectors)
+        if deflation is None:
+            lam, V, record = _krylov_symmetric(K, M, op, k, tol, settings)
         else:
-            d = mass_scaling(M)[:, None]
-            with sequential_openblas():
-                r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
-                                       block=settings.block, tol=tol or DEFAULT_TOL)
-            lam, V = refined_ritz(op, M, r.vectors / d, k)
-            record = {"library": "block Krylov-Schur shift-invert (freefree.krylov), bordered Schur solve",
-                      "tol": tol or DEFAULT_TOL, **r.stats.to_dict()}
+            lam, V = deflation.rigid_pairs(K)
+            lam, V = lam[:k], V[:, :k]                # ascending: the k lowest when k < R
+            record = {"deflated_modes": deflation.size}
+            if k > deflation.size:
+                lam_e, V_e, krylov = _krylov_symmetric(K, M, DeflatedShiftInvert(op, deflation), k - deflation.size,
+                                                       tol, settings)
+                lam, V = np.concatenate([lam, lam_e]), np.hstack([V, V_e])
+                record.update(krylov)
         return lam, V, sigma, op, attempt, record
     raise SolverError(f"no shift below the lowest eigenvalue found after {max_tries} tries "
                       f"(last sigma {sigma:.4g})")
+
+
+def _krylov_symmetric(K: Bordered, M: Bordered, op, k: int, tol: float, settings: "KrylovSettings"):
+    """The k largest nu of op's (K - sigma M)^-1 M: (lambda, V, solver record), by ARPACK or block Krylov-Schur."""
+    n = K.shape[0]
+    if settings.algorithm == "arpack":
+        with sequential_openblas():     # the Krylov loop's dense products on one thread, PARDISO on its own
+            return _arpack_symmetric(K, M, op, k, op.sigma, tol or DEFAULT_TOL, settings.ncv)
+    d = mass_scaling(M)[:, None]
+    with sequential_openblas():
+        r = block_krylov_schur(lambda V: d * op.solve(M.matvec(V / d)), n, k, hermitian=True,
+                               block=settings.block, tol=tol or DEFAULT_TOL)
+    lam, V = refined_ritz(op, M, r.vectors / d, k)
+    return lam, V, {"library": "block Krylov-Schur shift-invert (freefree.krylov), bordered Schur solve",
+                    "tol": tol or DEFAULT_TOL, **r.stats.to_dict()}
 
 
 def purified(solve, M: Bordered, X: np.ndarray) -> np.ndarray:
@@ -521,7 +540,7 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                  ncv: int | None = None, dense_max: int = DENSE_MAX, threads: int | None = 1,
                  max_tries: int = 8, operator: BorderedShiftInvert | None = None,
                  left_vectors: bool = True, algorithm: str = "auto", block: int | None = None,
-                 ordering: FillOrdering | None = None) -> EigenSolution:
+                 ordering: FillOrdering | None = None, null_vectors: np.ndarray | None = None) -> EigenSolution:
     """The ``n_modes`` lowest modes of the ERD system (K, M).
 
     ``lambda_rr`` (Rayleigh-Ritz eigenvalues of the rigid subspace) or ``shift`` set sigma; ``method`` is
@@ -530,6 +549,9 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
     ``operator`` is a shift-invert operator already factorized for this (K, M); ``ordering`` the fill
     ordering of an earlier factorization of the model (:class:`freefree.factor.FillOrdering`).
     ``left_vectors``: a nonsymmetric K also gets its bi-orthonormal left modes (for a modal FRF).
+    ``null_vectors``: known exact null vectors of a symmetric K (a controlled system's rigid-body modes
+    {I; phi_mr}); the sparse path deflates them from its Krylov solve and takes them by Rayleigh-Ritz
+    (:mod:`freefree.deflation`; ignored when they are not null vectors to round-off).
     ``algorithm``: "auto" or "arpack" (ARPACK: eigsh, or eigs for a nonsymmetric pencil, one vector per
     pass) or "block" (block Krylov-Schur, ``block`` vectors per pass), see :class:`KrylovSettings`.
 
@@ -574,7 +596,8 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
         else:
             name = choose_backend(backend)
             lam, V, sigma_used, op, tries, record = _sparse_symmetric(K, M, n_modes, sigma, name, tol,
-                                                                      max_tries, settings, operator, ordering)
+                                                                      max_tries, settings, operator, ordering,
+                                                                      null_vectors)
             info = {"method": "lanczos", "backend": op.factor.backend, "n_negative_pivots": op.n_negative,
                     "fill_ordering_reused": bool(getattr(op.factor, "ordering_reused", False)),
                     "factor_nnz": op.factor.factor_nnz, "factor_seconds": op.factor_seconds, **record,

@@ -58,7 +58,9 @@ def test_block_equals_arpack_on_a_solid_with_pendulum_modes():
         # rtol 1e-8: the block's square section has near-double bending modes (split by 4e-12), which each
         # solver resolves only to its own residual
         np.testing.assert_allclose(lam["block"], lam["arpack"], rtol=1e-8, atol=1e-6)
-        assert got["block"]["solver"]["block_passes"] < got["arpack"]["solver"]["block_passes"] / 3
+        # (controlled, both solve for the 14 elastic modes alone: the rigid-body ones are deflated)
+        assert got["block"]["solver"]["block_passes"] < got["arpack"]["solver"]["block_passes"] / (2 if control else 3)
+        assert all(g["solver"].get("deflated_modes") == (6 if control else None) for g in got.values())
         assert got["block"]["solver"]["max_relative_residual"] < 1e-7
         assert [m["unstable"] for m in got["block"]["modes"]][:2] == [not control, not control]
         for key in ("factor_seconds", "block_passes", "solve_seconds", "orthogonalization_seconds"):
