@@ -6,6 +6,7 @@ its peak memory (ru_maxrss) is its own.
 
     python benchmarks/eigen_erd.py                  # 20k, 100k, 300k DOF, 30 modes
     python benchmarks/eigen_erd.py --sizes 20000 --modes 30
+    python benchmarks/eigen_erd.py --sizes 100000 --repeat 3 --crossover    # median of 3, rows in turn
 
 Rows:
 - freefree (auto): prepare + control + 30 modes through freefree.analysis, the job code path
@@ -71,7 +72,7 @@ def run_freefree(n_dof: int, modes: int, backend: str, algorithm: str = "auto") 
             "solve_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - rss_before}
 
 
-def run_plain(n_dof: int, modes: int, factor: str) -> dict:
+def run_plain(n_dof: int, modes: int, factor: str, sigma: float) -> dict:
     import scipy.sparse.linalg as spla
     from threadpoolctl import threadpool_limits
     from freefree.factor import factorize
@@ -79,7 +80,6 @@ def run_plain(n_dof: int, modes: int, factor: str) -> dict:
     solid = build(n_dof)
     K = (solid.K + solid.KG).tocsc()
     M = solid.M.tocsc()
-    sigma = -(2 * np.pi) ** 2 + 1.25 * _pendulum_estimate(solid)
     t0 = time.perf_counter()
     # scipy's default on one thread (SuperLU is sequential; OpenBLAS's threads only slow ARPACK's small
     # products); eigsh + PARDISO with the threads a user gets, or with OpenBLAS on one thread and MKL on
@@ -92,13 +92,26 @@ def run_plain(n_dof: int, modes: int, factor: str) -> dict:
             fmb = None
         else:
             f = factorize((K - sigma * M).tocsr(), symmetric=True, backend="pardiso")
-            op = spla.LinearOperator(K.shape, matvec=f.solve, dtype=float)
+            solves = [0]
+
+            def solve(b):
+                solves[0] += 1
+                return f.solve(b)
+            op = spla.LinearOperator(K.shape, matvec=solve, dtype=float)
             w, _ = spla.eigsh(K, k=modes, M=M, sigma=sigma, OPinv=op, which="LM")
             fmb = f.factor_nnz * 8 / 1e6
     seconds = time.perf_counter() - t0
     w = np.sort(w)
     return {"seconds": seconds, "n": K.shape[0], "f": (np.sqrt(np.abs(w)) / 2 / np.pi).tolist(),
-            "factor_mb": fmb}
+            "factor_mb": fmb, "passes": solves[0] if factor != "default" else None}
+
+
+def plain_shift(n_dof: int) -> dict:
+    """The baselines' shift, -(2 pi)^2 + 1.25 x the Rayleigh-Ritz pendulum estimate freefree uses (so that
+    every row solves with the same shift), computed in a process of its own: the estimate factorizes K_mm,
+    and a second PARDISO factorization in a process that has freed a first one runs its solves up to 1.5x
+    slower (measured here), which would handicap the baseline."""
+    return {"sigma": -(2 * np.pi) ** 2 + 1.25 * _pendulum_estimate(build(n_dof))}
 
 
 def _pendulum_estimate(solid) -> float:
@@ -122,7 +135,7 @@ def run_dense_crossover(n_dof: int, modes: int, method: str) -> dict:
     return {"seconds": time.perf_counter() - t0, "n": solid.K.shape[0]}
 
 
-def one(kind: str, n_dof: int, modes: int) -> dict:
+def one(kind: str, n_dof: int, modes: int, sigma: float | None = None) -> dict:
     if kind == "freefree-auto":
         out = run_freefree(n_dof, modes, "auto")
     elif kind == "freefree-block":
@@ -130,11 +143,13 @@ def one(kind: str, n_dof: int, modes: int) -> dict:
     elif kind == "freefree-superlu":
         out = run_freefree(n_dof, modes, "superlu")
     elif kind == "eigsh-default":
-        out = run_plain(n_dof, modes, "default")
+        out = run_plain(n_dof, modes, "default", sigma)
     elif kind == "eigsh-pardiso":
-        out = run_plain(n_dof, modes, "pardiso")
+        out = run_plain(n_dof, modes, "pardiso", sigma)
     elif kind == "eigsh-pardiso-openblas1":
-        out = run_plain(n_dof, modes, "pardiso-openblas1")
+        out = run_plain(n_dof, modes, "pardiso-openblas1", sigma)
+    elif kind == "shift":
+        return plain_shift(n_dof)
     elif kind in ("dense", "lanczos"):
         out = run_dense_crossover(n_dof, modes, kind)
     else:
@@ -143,8 +158,9 @@ def one(kind: str, n_dof: int, modes: int) -> dict:
     return out
 
 
-def spawn(kind: str, n_dof: int, modes: int, timeout: float) -> dict | None:
-    cmd = [sys.executable, __file__, "--one", kind, str(n_dof), str(modes)]
+def spawn(kind: str, n_dof: int, modes: int, timeout: float, sigma: float | None = None) -> dict | None:
+    cmd = [sys.executable, __file__, "--one", kind, str(n_dof), str(modes)] + \
+        ([] if sigma is None else ["--sigma", repr(sigma)])
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     except subprocess.TimeoutExpired:
@@ -152,6 +168,14 @@ def spawn(kind: str, n_dof: int, modes: int, timeout: float) -> dict | None:
     if p.returncode != 0:
         return {"error": p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}"}
     return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def median_run(runs: list) -> dict | None:
+    """The run of median time (the lower middle of an even count), or the first failure."""
+    done = sorted((r for r in runs if r is not None and "seconds" in r), key=lambda r: r["seconds"])
+    if len(done) < len(runs):
+        return next(r for r in runs if r is None or "seconds" not in r)
+    return done[(len(done) - 1) // 2]
 
 
 def main() -> None:
@@ -163,10 +187,13 @@ def main() -> None:
     ap.add_argument("--superlu-max", type=int, default=30_000)
     ap.add_argument("--crossover", type=int, nargs="*", default=[600, 1200, 2400, 4800])
     ap.add_argument("--timeout", type=float, default=1200)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="runs of each row, in turn (each its own process); the table gives the median run")
     ap.add_argument("--one", nargs=3, metavar=("KIND", "NDOF", "MODES"))
+    ap.add_argument("--sigma", type=float, help="(with --one) the baselines' shift")
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(one(a.one[0], int(a.one[1]), int(a.one[2]))))
+        print(json.dumps(one(a.one[0], int(a.one[1]), int(a.one[2]), a.sigma)))
         return
     print(f"# ERD + control + {a.modes} modes, 3D hex block with dead-load K^g; "
           f"{os.cpu_count()} CPUs; seconds, peak RSS MB of the row's process")
@@ -179,7 +206,14 @@ def main() -> None:
             kinds.append("freefree-superlu")
         if n <= a.default_max:
             kinds.append("eigsh-default")
-        rows = {k: spawn(k, n, a.modes, a.timeout) for k in kinds}
+        shift = spawn("shift", n, a.modes, a.timeout)
+        if shift is None or "sigma" not in shift:
+            raise SystemExit(f"the baselines' shift at {n} DOF: {shift}")
+        runs: dict[str, list] = {k: [] for k in kinds}
+        for _ in range(max(1, a.repeat)):       # in turn, so that a slow spell of the machine hits every row
+            for k in kinds:
+                runs[k].append(spawn(k, n, a.modes, a.timeout, shift["sigma"]))
+        rows = {k: median_run(v) for k, v in runs.items()}
         base = rows.get("eigsh-default")
         plain = rows.get("eigsh-pardiso")
         for k, r in rows.items():
@@ -193,7 +227,7 @@ def main() -> None:
             rig = f"{r['max_rigid_hz']:.1e}" if r.get("max_rigid_hz") is not None else ""
             label = k + (f" ({r['backend']})" if "backend" in r else "")
             solve_mb = f"{r['solve_mb']:.0f}" if "solve_mb" in r else ""
-            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {vs_plain} | {r.get('passes', '')} | "
+            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {vs_plain} | {r.get('passes') or ''} | "
                   f"{r['peak_rss_mb']:.0f} | {solve_mb} | {fmb} | {f_el:.4f} | {rig} |", flush=True)
     if a.crossover:
         print()
