@@ -11,7 +11,8 @@ from freefree.formats.drawing import read_drawing
 from freefree.formats.matrices import read_dof_table, read_matrix, sha256_file
 from jobs.access import owned_matrix
 from jobs.store import Store
-from schemas.spec import JobSpec, MatrixRef, split_reference_key
+from schemas.parts import MatrixRef, split_reference_key
+from schemas.spec import JobSpec
 
 
 @dataclass

@@ -19,7 +19,8 @@ from freefree.errors import InputError
 from freefree.formats.drawing import read_drawing
 from jobs.access import owned_matrix
 from jobs.store import Store
-from schemas.spec import JobSpec, MatrixRef, split_reference_key
+from schemas.parts import MatrixRef, split_reference_key
+from schemas.spec import JobSpec
 
 
 KIND_NAMES = {"matrix": "matrix", "dof_table": "DOF table", "drawing": "drawing"}

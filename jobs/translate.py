@@ -16,7 +16,8 @@ from freefree.formats.drawing import Drawing
 from freefree.substructures import (ReducedPart, ReduceSettings, SubstructureInput, assemble_system,
                                     interface_force_otm, reduce_part, substructure_dof_otm)
 from jobs.inputs import Resolver, load_inputs
-from schemas.spec import JobSpec, split_reference_key
+from schemas.parts import split_reference_key
+from schemas.spec import JobSpec
 
 # how a job gets the reduction of one of its parts: (the part, its reduction key, a thunk that reduces it)
 # -> (the reduction, whether it was kept from earlier rather than made now). The CLI reduces every time
