@@ -108,9 +108,9 @@ def run_plain(n_dof: int, modes: int, factor: str, sigma: float) -> dict:
 
 def plain_shift(n_dof: int) -> dict:
     """The baselines' shift, -(2 pi)^2 + 1.25 x the Rayleigh-Ritz pendulum estimate freefree uses (so that
-    every row solves with the same shift), computed in a process of its own: the estimate factorizes K_mm,
-    and a second PARDISO factorization in a process that has freed a first one runs its solves up to 1.5x
-    slower (measured here), which would handicap the baseline."""
+    every row solves with the same shift), computed in a process of its own: run in the baseline's process
+    (an ERD transformation and a factorization of K_mm before the baseline's own), it left that factorization
+    and its solves about 1.5x slower (profiled at 100k), which handicapped the baseline."""
     return {"sigma": -(2 * np.pi) ** 2 + 1.25 * _pendulum_estimate(build(n_dof))}
 
 
