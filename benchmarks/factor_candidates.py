@@ -1,7 +1,7 @@
 """Factorizations measured side by side behind the same eigen solver (benchmarks/factorizations.py).
 
 Each is a callable ``(A, symmetric) -> Factor`` (freefree.factor's protocol: ``solve(b, transpose)``,
-``n_negative``, ``factor_nnz``, ``backend``), passed to :class:`freefree.eigen.BorderedShiftInvert` as its
+``n_negative``, ``factor_nnz``, ``backend``), passed to :class:`freefree.shift_invert.BorderedShiftInvert` as its
 backend. freefree's own: PARDISO and SuperLU (with the MMD(A'+A), COLAMD or METIS nested-dissection
 ordering). Optional, where installed: CHOLMOD (scikit-sparse), MUMPS (python-mumps), cholespy.
 """

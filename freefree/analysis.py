@@ -23,9 +23,10 @@ from threadpoolctl import threadpool_limits
 
 from .control import controlled, pendulum_control, phi_mr, phi_mr_shifted
 from .dofsets import DofTable, describe_dof
-from .eigen import (BorderedShiftInvert, EigenSolution, initial_shift, lowest_modes, rigid_subspace_eigenvalues,
+from .eigen import (EigenSolution, initial_shift, lowest_modes, rigid_subspace_eigenvalues,
                     uses_dense, uses_ggev)
 from .factor import FillOrdering, choose_backend
+from .shift_invert import BorderedShiftInvert
 from .erd import (Bordered, RigidBodyMass, absolute_shapes, erd_form_addition, erd_transform,
                   free_rigid_motion, rigid_body_mass_properties, rigid_body_vectors, rigid_transfer,
                   validate_components)

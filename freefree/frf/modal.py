@@ -72,7 +72,7 @@ def _as_real_modes(eigenvalues, vectors) -> tuple[np.ndarray, np.ndarray]:
 def _shifted_solve(K: Bordered, M: Bordered, sigma: float, B: np.ndarray, backend: str) -> np.ndarray:
     """(K - sigma M)^-1 B for real B (columns); sigma below every eigenvalue, so the matrix is definite."""
     if K.is_sparse:
-        from ..eigen import BorderedShiftInvert
+        from ..shift_invert import BorderedShiftInvert
         from ..factor import choose_backend
         op = BorderedShiftInvert(K, M, sigma, choose_backend(backend))
         return np.asarray(op.solve(B)).reshape(B.shape)
