@@ -325,9 +325,10 @@ def craig_bampton(K, M, dofs: DofTable, boundary: Sequence[Sequence[int]], *, n_
     nb, n_i = b.size, i.size
     free = unrestrained_rigid_motion(K, dofs, b, reference_point) if n_i else None
     if free is not None:
+        point = list(map(float, reference_point))
         raise InputError(f"craig_bampton: the boundary set does not restrain the rigid-body motion {free} "
-                         f"(components at the reference point {list(map(float, reference_point))}), so K_ii is singular: "
-                         "add boundary DOF that move under it")
+                         f"(components at the reference point {point}), so K_ii is singular: add boundary DOF "
+                         "that move under it")
     K_ii, M_ii = K[i][:, i].tocsr(), M[i][:, i].tocsr()
     factor = _interior_factor(K_ii, backend) if n_i else None
     K_ib = K[i][:, b]

@@ -17,9 +17,8 @@ inertia(S) is the Sturm count. The Ritz vectors are purified by one more pass an
 Rayleigh-Ritz in the M-inner product (:func:`refined_ritz`). A nonsymmetric K (follower prestress) is
 solved the same way on one LU of A_mm, its left modes by transposed solves with the same factor
 (:func:`_general_shift_invert`); LAPACK's ggev (every pair) only for small systems or when most modes are
-asked for. A controlled symmetric system's
-rigid-body modes {I; phi_mr}, exact null vectors of K, are deflated from the Krylov solve and taken by
-Rayleigh-Ritz (:mod:`freefree.deflation`).
+asked for. A controlled symmetric system's rigid-body modes {I; phi_mr}, exact null vectors of K, are
+deflated from the Krylov solve and taken by Rayleigh-Ritz (:mod:`freefree.deflation`).
 
 Dense path (small symmetric models): LAPACK on the same shifted pencil, eigh(M, A), nu = 1/(lambda - sigma).
 Eigenvalues are lambda = sigma + 1/nu of the shifted pencil (accurate to about eps |sigma| for the
@@ -157,9 +156,9 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
             lam, V = deflation.rigid_pairs(K)
             lam, V = lam[:k], V[:, :k]                # ascending: the k lowest when k < R
             record = {"deflated_modes": deflation.size}
-            if k > deflation.size:
-                lam_e, V_e, krylov = _krylov_symmetric(K, M, DeflatedShiftInvert(op, deflation), k - deflation.size,
-                                                       tol, settings)
+            if k > deflation.size:              # the elastic modes, on the complement of the rigid ones
+                elastic = DeflatedShiftInvert(op, deflation)
+                lam_e, V_e, krylov = _krylov_symmetric(K, M, elastic, k - deflation.size, tol, settings)
                 lam, V = np.concatenate([lam, lam_e]), np.hstack([V, V_e])
                 record.update(krylov)
         return lam, V, sigma, op, attempt, record
