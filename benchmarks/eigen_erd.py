@@ -72,6 +72,17 @@ def run_freefree(n_dof: int, modes: int, backend: str, algorithm: str = "auto") 
             "solve_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - rss_before}
 
 
+class CountedSolve:
+    """A factor's solve that counts its calls (the baseline's passes over the factor)."""
+
+    def __init__(self, factor):
+        self.factor, self.calls = factor, 0
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        return self.factor.solve(b)
+
+
 def run_plain(n_dof: int, modes: int, factor: str, sigma: float) -> dict:
     import scipy.sparse.linalg as spla
     from threadpoolctl import threadpool_limits
@@ -92,18 +103,14 @@ def run_plain(n_dof: int, modes: int, factor: str, sigma: float) -> dict:
             fmb = None
         else:
             f = factorize((K - sigma * M).tocsr(), symmetric=True, backend="pardiso")
-            solves = [0]
-
-            def solve(b):
-                solves[0] += 1
-                return f.solve(b)
+            solve = CountedSolve(f)
             op = spla.LinearOperator(K.shape, matvec=solve, dtype=float)
             w, _ = spla.eigsh(K, k=modes, M=M, sigma=sigma, OPinv=op, which="LM")
             fmb = f.factor_nnz * 8 / 1e6
     seconds = time.perf_counter() - t0
     w = np.sort(w)
     return {"seconds": seconds, "n": K.shape[0], "f": (np.sqrt(np.abs(w)) / 2 / np.pi).tolist(),
-            "factor_mb": fmb, "passes": solves[0] if factor != "default" else None}
+            "factor_mb": fmb, "passes": solve.calls if factor != "default" else None}
 
 
 def plain_shift(n_dof: int) -> dict:

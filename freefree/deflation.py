@@ -22,8 +22,8 @@ Example: a free two-mass chain (k = 1, masses 1) has the rigid mode {1, 1} and l
 >>> K = Bordered(np.array([[1.0]]), np.array([[-1.0]]), np.array([[-1.0]]), np.array([[1.0]]))
 >>> M = Bordered(np.eye(1), np.zeros((1, 1)), np.zeros((1, 1)), np.eye(1))
 >>> d = RigidDeflation.of(K, M, np.array([[1.0], [1.0]]))
->>> lam, V = d.rigid_pairs(K)
->>> abs(lam[0]) < 1e-15, np.allclose(d.project(np.array([1.0, -1.0])), [1.0, -1.0])
+>>> lam, V = d.rigid_pairs()
+>>> bool(abs(lam[0]) < 1e-15), np.allclose(d.project(np.array([1.0, -1.0])), [1.0, -1.0])
 (True, True)
 """
 from __future__ import annotations
@@ -42,10 +42,11 @@ NULL_TOL = 1e-9
 
 @dataclass
 class RigidDeflation:
-    """An M-orthonormal basis Q_o of known null vectors of K, and M Q_o."""
+    """An M-orthonormal basis Q_o of known null vectors of K, M Q_o and K Q_o (round-off)."""
 
     Q: np.ndarray
     MQ: np.ndarray
+    KQ: np.ndarray
 
     @classmethod
     def of(cls, K: Bordered, M: Bordered, null_vectors: np.ndarray) -> "RigidDeflation | None":
@@ -62,9 +63,10 @@ class RigidDeflation:
             return None
         Qo = la.solve_triangular(L, Q.T, lower=True).T
         MQo = la.solve_triangular(L, MQ.T, lower=True).T
-        if np.abs(K.matvec(Qo)).max() > NULL_TOL * _max_abs(K) * np.abs(Qo).max():
+        KQo = K.matvec(Qo)
+        if np.abs(KQo).max() > NULL_TOL * _max_abs(K) * np.abs(Qo).max():
             return None
-        return cls(Qo, MQo)
+        return cls(Qo, MQo, KQo)
 
     @property
     def size(self) -> int:
@@ -74,9 +76,9 @@ class RigidDeflation:
         """P X = X - Q_o (Q_o' M X): X without its components along the null vectors."""
         return X - self.Q @ (self.MQ.T @ X)
 
-    def rigid_pairs(self, K: Bordered) -> tuple[np.ndarray, np.ndarray]:
+    def rigid_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """The Rayleigh-Ritz pairs of span Q_o: eigenvalues (round-off) and M-orthonormal vectors."""
-        Kq = self.Q.T @ K.matvec(self.Q)
+        Kq = self.Q.T @ self.KQ
         lam, Y = np.linalg.eigh(0.5 * (Kq + Kq.T))
         return lam, self.Q @ Y
 

@@ -153,7 +153,7 @@ def _sparse_symmetric(K: Bordered, M: Bordered, k: int, sigma: float, backend: s
         if deflation is None:
             lam, V, record = _krylov_symmetric(K, M, op, k, tol, settings)
         else:
-            lam, V = deflation.rigid_pairs(K)
+            lam, V = deflation.rigid_pairs()
             lam, V = lam[:k], V[:, :k]                # ascending: the k lowest when k < R
             record = {"deflated_modes": deflation.size}
             if k > deflation.size:              # the elastic modes, on the complement of the rigid ones
