@@ -91,17 +91,19 @@ def in_process(spec_path: Path, threads: int) -> dict[str, float]:
     """Seconds of each part's reduction and of the analysis with every reduction given (this process, on
     ``threads`` BLAS threads)."""
     from threadpoolctl import threadpool_limits
-    from jobs.inputs import local_resolver
-    from jobs.runners import reduce_job_part, run_job
+    from jobs.inputs import input_sha256, local_resolver
+    from jobs.runners import run_job
+    from jobs.translate import part_hashes, reduce_job_part, reduction_key
     spec, resolve = parse_spec(json.loads(spec_path.read_text())), local_resolver(spec_path.parent)
     out, parts = {}, {}
     with threadpool_limits(limits=threads):
         for name in parts_reduced(spec_path):
             t0 = time.perf_counter()
-            parts[name] = reduce_job_part(spec, resolve, name)
+            key = reduction_key(spec, name, part_hashes(spec, name, input_sha256(spec, resolve)))
+            parts[key] = reduce_job_part(spec, resolve, name)
             out[f"reduce {name}"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        run_job(spec, resolve, reduce=lambda sub, key, fresh: (parts[sub.name], True))
+        run_job(spec, resolve, reduce=lambda key, fresh: (parts[key], True))
         out["analysis (reductions given)"] = time.perf_counter() - t0
     return out
 

@@ -37,7 +37,7 @@ array([[ 1., -1.,  0.],
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Mapping, Optional, Sequence
+from typing import Mapping, Optional, Sequence, Union
 
 import numpy as np
 import scipy.sparse as sp
@@ -90,6 +90,24 @@ class SubstructureInput:
     dtm_dofs: Optional[DofTable] = None
     modal_rigid: object = None            # form cb: X_q (n_q x 6 about the origin, freefree.cb), if any
     fluid_blocks: Optional[tuple] = None  # form cb: (T' M_f T, T' M_s T) from a reduce job, for mode typing
+
+
+@dataclass(frozen=True)
+class ReducedElsewhere:
+    """A full part (``reduce`` given) whose reduction comes made (:class:`ReducedPart`: kept from an earlier
+    job, or made by another task), so that its matrices need not be read: what the assembly needs of it
+    besides the reduction. Its inputs were checked when the reduction was made (it depends on nothing else,
+    see :class:`ReducedPart`)."""
+
+    name: str
+    reduce: ReduceSettings
+    fluid_set: Optional[Sequence[Sequence[int]]] = None
+    n_erd: int = 0
+    form: str = "full"
+    fluid_blocks: None = None
+
+
+Part = Union[SubstructureInput, ReducedElsewhere]     # what assemble_system takes
 
 
 @dataclass
@@ -203,7 +221,7 @@ def reduce_part(sub: SubstructureInput, backend: str = "auto", blocks: bool = Fa
     return ReducedPart(cb, None if sub.erd_stiffness is None else reduced_erd_form(sub, cb))
 
 
-def needs_blocks(subs: Sequence[SubstructureInput]) -> bool:
+def needs_blocks(subs: Sequence[Part]) -> bool:
     """Whether the system's modes are typed by mass blocks carried through the reductions (a fluid set
     inside a reduced part, or a received part's stored blocks): then every reduction carries its blocks."""
     return any((s.fluid_set and s.reduce is not None) or s.fluid_blocks is not None for s in subs)
@@ -259,13 +277,18 @@ def cb_damping(cb: CBModel) -> Optional[np.ndarray]:
     return B
 
 
-def _assembly_entry(sub: SubstructureInput, backend: str, blocks: bool,
+def _assembly_entry(sub: Part, backend: str, blocks: bool,
                     reduced: Optional[ReducedPart] = None) -> tuple[Substructure, Optional[CBModel],
                                                                     Optional[sp.csr_matrix]]:
     """The substructure as the assembly takes it, its CB model (if reduced) and its ERD-form addition in
     the coordinates the assembly maps (if any); with ``blocks`` it carries its fluid and structure mass
     blocks (reduced with the CB model's T where it is reduced). ``reduced``: the part's reduction made
-    already (:func:`reduce_part`, with the same ``blocks``), used instead of reducing it here."""
+    already (:func:`reduce_part`, with the same ``blocks``), used instead of reducing it here; a
+    :class:`ReducedElsewhere` part has no other."""
+    if isinstance(sub, ReducedElsewhere):
+        if reduced is None:
+            raise ValueError(f"substructure {sub.name!r}: its reduction was not given")
+        return _reduced_entry(sub.name, reduced, blocks)
     _check_size(sub)
     if sub.form == "cb" and sub.fluid_set:
         raise InputError(f"substructure {sub.name!r}: a fluid_set needs the physical fluid DOF, which an uploaded "
@@ -278,16 +301,13 @@ def _assembly_entry(sub: SubstructureInput, backend: str, blocks: bool,
             extra.update(energy_blocks(sub))
         erd_form = None if sub.erd_stiffness is None else checked_erd_form(sub)
         return Substructure(name=sub.name, K=sub.K, M=sub.M, dofs=sub.dofs, extra=extra), None, erd_form
-    if sub.form == "cb":
-        cb = received_cb(sub)
-        erd_form = None if sub.erd_stiffness is None else checked_erd_form(sub)
-    else:
-        part = reduced if reduced is not None else reduce_part(sub, backend, blocks)
-        # a copy: the blocks leave its extra matrices below, and a kept reduction may serve again
-        cb, erd_form = replace(part.cb, extra=dict(part.cb.extra), name=sub.name), part.erd_form
+    if sub.form == "full":
+        return _reduced_entry(sub.name, reduced if reduced is not None else reduce_part(sub, backend, blocks), blocks)
+    cb = received_cb(sub)
+    erd_form = None if sub.erd_stiffness is None else checked_erd_form(sub)
     B = cb_damping(cb)
     extra = {} if B is None else {VISCOUS: B}
-    if blocks and sub.form == "cb":          # its stored blocks; none: all of it is structure
+    if blocks:          # its stored blocks; none: all of it is structure
         M_f, M_s = sub.fluid_blocks if sub.fluid_blocks is not None else (np.zeros_like(cb.M), cb.M)
         for what, A in (("fluid_block", M_f), ("structure_block", M_s)):
             if A.shape != cb.M.shape:
@@ -296,24 +316,36 @@ def _assembly_entry(sub: SubstructureInput, backend: str, blocks: bool,
             if not np.all(np.isfinite(A.data if sp.issparse(A) else A)):
                 raise InputError(f"substructure {sub.name!r}: {what} contains NaN or Inf")
         extra.update({FLUID_BLOCK: M_f, STRUCTURE_BLOCK: M_s})
-    if blocks:                               # the blocks are the system's, not the CB model's own matrices
-        extra.update({k: cb.extra.pop(k) for k in (FLUID_BLOCK, STRUCTURE_BLOCK) if k in cb.extra})
     return Substructure(name=sub.name, cb=cb, extra=extra), cb, erd_form
 
 
-def _summary(sub: SubstructureInput, cb: Optional[CBModel], rows: np.ndarray) -> dict:
+def _reduced_entry(name: str, part: ReducedPart, blocks: bool) -> tuple[Substructure, CBModel,
+                                                                         Optional[sp.csr_matrix]]:
+    """A part reduced in the job as the assembly takes it: a copy of its CB model (the blocks leave its
+    extra matrices, and a kept reduction may serve again), its damping, and with ``blocks`` its mass blocks
+    (the system's, not the CB model's own matrices)."""
+    cb = replace(part.cb, extra=dict(part.cb.extra), name=name)
+    B = cb_damping(cb)
+    extra = {} if B is None else {VISCOUS: B}
+    if blocks:
+        extra.update({k: cb.extra.pop(k) for k in (FLUID_BLOCK, STRUCTURE_BLOCK) if k in cb.extra})
+    return Substructure(name=name, cb=cb, extra=extra), cb, part.erd_form
+
+
+def _summary(sub: Part, cb: Optional[CBModel], rows: np.ndarray) -> dict:
     out = {"form": sub.form if sub.reduce is None else "full, reduced in the job", "n_dof": int(rows.size)}
     if cb is not None:
         out["cb"] = cb.summary()
     return out
 
 
-def assemble_system(subs: Sequence[SubstructureInput], *, backend: str = "auto",
+def assemble_system(subs: Sequence[Part], *, backend: str = "auto",
                     position_tol: float = 1e-6, reduced: Optional[Mapping[str, ReducedPart]] = None) -> System:
     """Reduce what asks for it, then assemble every substructure at its shared grids (ids and coordinates
     must agree, else an InputError names the grid); K^g assembled per prestress name, damping summed.
     ``reduced``: part name -> its reduction made already (:func:`reduce_part` with ``blocks`` =
-    :func:`needs_blocks` of ``subs``), for the parts reduced elsewhere or kept from an earlier job."""
+    :func:`needs_blocks` of ``subs``), for the parts reduced elsewhere or kept from an earlier job; each
+    :class:`ReducedElsewhere` part must have one."""
     if not subs:
         raise InputError("substructures: none given")
     entries, cbs, erd_forms = [], {}, []
@@ -333,7 +365,7 @@ def assemble_system(subs: Sequence[SubstructureInput], *, backend: str = "auto",
     fluid_blocks = (extra.pop(FLUID_BLOCK), extra.pop(STRUCTURE_BLOCK)) if blocks else None
     fluid = [tuple(map(int, d)) for s in subs for d in (s.fluid_set or [])]
     for s in subs:
-        if s.fluid_set:
+        if s.fluid_set and isinstance(s, SubstructureInput):
             s.dofs.indices(s.fluid_set, what=f"substructure {s.name!r} fluid_set")
     model = Model(dofs=asm.dofs, mass=asm.M, stiffness=asm.K, geometric_stiffness=extra, damping=damping,
                   follower_correction=correction, fluid_set=None if blocks else (fluid or None),

@@ -30,11 +30,11 @@ from jobs.chunks import ChunkKind, Split, chunk_kind, split_of
 from jobs.inputs import input_sha256, store_resolver
 from jobs.lifecycle import StartAction
 from jobs.reductions import KeptReductions, Reductions
-from jobs.runners import join_chunks, reduce_job_part, run_job, to_json_ready
+from jobs.runners import join_chunks, run_job, to_json_ready
 from jobs.status import JobStatus
 from jobs.store import Store
 from jobs.stored import STORING_TYPES, finish_stored, store_cb_files
-from jobs.translate import part_hashes, parts_reduced_in_job, reduction_key
+from jobs.translate import part_hashes, parts_reduced_in_job, reduce_job_part, reduction_key
 from schemas.spec import JobSpec, parse_spec
 
 log = logging.getLogger("freefree.worker")

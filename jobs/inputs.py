@@ -2,9 +2,10 @@
 and read with freefree's own readers, each with its provenance (the reference and the file's sha256)."""
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Callable, Collection, Optional
 
 from freefree.errors import InputError
 from freefree.formats.drawing import read_drawing
@@ -60,21 +61,45 @@ def load_input(key: str, ref: MatrixRef, resolve: Resolver, inputs: dict) -> tup
         value = read_drawing(r.path, label=label)
     else:
         value = read_matrix(r.path, r.format, label=label, name=ref.name)
-    inputs[key] = {"ref": ref.model_dump(exclude_none=True), "sha256": r.sha256 or sha256_file(r.path)}
+    inputs[key] = _provenance(key, ref, r)
     return value, label
 
 
-def load_inputs(spec: JobSpec, resolve: Resolver,
-                only: Optional[str] = None) -> tuple[dict[str, dict], dict[str, object], dict[str, dict]]:
+def _provenance(key: str, ref: MatrixRef, r: ResolvedInput) -> dict:
+    """An input's provenance: its reference and its file's sha256 (hashed from the file where not known)."""
+    return {"ref": ref.model_dump(exclude_none=True), "sha256": r.sha256 or _file_sha256(key, ref, r.path)}
+
+
+def _file_sha256(key: str, ref: MatrixRef, path: Path) -> str:
+    """sha256 of a file by path (the CLI's inputs), hashed once per (path, size, modification time): a job
+    hashes a part's files for its reduction key before it reads them, and records them after."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        raise InputError(f"{key} ({ref.id or ref.path}): file not found ({path})") from None
+    return _sha256_of_version(str(path), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=1024)
+def _sha256_of_version(path: str, size: int, mtime_ns: int) -> str:
+    return sha256_file(path)
+
+
+def load_inputs(spec: JobSpec, resolve: Resolver, only: Optional[str] = None,
+                not_read: Collection[str] = ()) -> tuple[dict[str, dict], dict[str, object], dict[str, dict]]:
     """Read every referenced input (with ``only``, those of that part alone): the matrices per part
     ("model" or "substructures[<name>]"), the FRF output matrices (OTMs) by output name, and each input's
-    provenance (reference, sha256)."""
+    provenance (reference, sha256). The parts named in ``not_read`` (their reductions come from elsewhere)
+    have their provenance recorded but their matrices not read, their drawing excepted."""
     inputs: dict[str, dict] = {}
     parts: dict[str, dict] = {}
     otms: dict[str, object] = {}
     for key, ref in spec.references().items():
         head, rest = split_reference_key(key)
         if only is not None and head != only:
+            continue
+        if head in not_read and rest != "drawing":
+            inputs[key] = _provenance(key, ref, resolve(key, ref))
             continue
         value, label = load_input(key, ref, resolve, inputs)
         if head == "frf":                                    # outputs[<name>].otm
@@ -91,6 +116,5 @@ def input_sha256(spec: JobSpec, resolve: Resolver) -> Callable[[str], str]:
     refs = spec.references()
 
     def sha256_of(key: str) -> str:
-        r = resolve(key, refs[key])
-        return r.sha256 or sha256_file(r.path)
+        return _provenance(key, refs[key], resolve(key, refs[key]))["sha256"]
     return sha256_of

@@ -35,7 +35,7 @@ from jobs.clock import now
 from jobs.store import Store
 
 if TYPE_CHECKING:          # the numerics load with the first reduction read or written, not with the API
-    from freefree.substructures import ReducedPart, SubstructureInput
+    from freefree.substructures import ReducedPart
 
 log = logging.getLogger("freefree.reductions")
 FOLDER = "reduced"
@@ -197,8 +197,7 @@ class KeptReductions:
     job_id: str
     reused: Mapping[str, bool] = field(default_factory=dict)
 
-    def __call__(self, sub: "SubstructureInput", key: str,
-                 reduce: Callable[[], "ReducedPart"]) -> tuple["ReducedPart", bool]:
+    def __call__(self, key: str, reduce: Callable[[], "ReducedPart"]) -> tuple["ReducedPart", bool]:
         got = self.take_or_reduce(key, reduce)
         return got.part, got.reused
 

@@ -26,12 +26,11 @@ from freefree.formats.drawing import Drawing
 from freefree.modelcheck import check_cb
 from freefree.shapes import encode as encode_shapes
 from freefree.shapes import mode_shapes
-from freefree.substructures import (FLUID_BLOCK, STRUCTURE_BLOCK, ReducedPart, reduce_part, reduced_cb,
-                                    reduced_erd_form)
+from freefree.substructures import FLUID_BLOCK, STRUCTURE_BLOCK, reduced_cb, reduced_erd_form
 from jobs.inputs import Resolver, load_input, load_inputs
 from jobs.stored import cb_files
 from jobs.translate import (ReduceFn, case_specs, eigen_settings, erd_settings, fresh_reduction, frf_settings,
-                            load_model, spec_needs_blocks, substructure_input)
+                            load_model, substructure_input)
 from schemas.spec import JobSpec
 
 Progress = Callable[[str, float], None]
@@ -163,16 +162,6 @@ def run_reduction(spec: JobSpec, resolve: Resolver, output_dir: Optional[Path], 
             "files": {k: str(v) for k, v in files.items()},
             "substructure_template": template,
             "provenance": _provenance(spec, inputs, t0)}
-
-
-def reduce_job_part(spec: JobSpec, resolve: Resolver, name: str) -> ReducedPart:
-    """The reduction of part ``name`` of an analysis job, from that part's inputs alone: the work of one
-    worker task when a job's parts are reduced side by side; the task that assembles uses it as it would
-    its own (:func:`freefree.substructures.reduce_part` with the system's ``blocks``)."""
-    head = f"substructures[{name}]"
-    parts, _, _ = load_inputs(spec, resolve, only=head)
-    sub_spec = next(s for s in spec.substructures if s.name == name)
-    return reduce_part(substructure_input(sub_spec, parts[head]), spec.eigen.backend, spec_needs_blocks(spec))
 
 
 def build_liquid(spec: JobSpec, resolve: Resolver, inputs: dict):

@@ -13,21 +13,21 @@ from typing import Callable, Mapping, Optional
 
 from freefree import analysis
 from freefree.formats.drawing import Drawing
-from freefree.substructures import (ReducedPart, ReduceSettings, SubstructureInput, assemble_system,
-                                    interface_force_otm, reduce_part, substructure_dof_otm)
+from freefree.substructures import (ReducedElsewhere, ReducedPart, ReduceSettings, SubstructureInput,
+                                    assemble_system, interface_force_otm, reduce_part, substructure_dof_otm)
 from jobs.inputs import Resolver, load_inputs
 from schemas.parts import split_reference_key
 from schemas.spec import JobSpec
 
-# how a job gets the reduction of one of its parts: (the part, its reduction key, a thunk that reduces it)
-# -> (the reduction, whether it was kept from earlier rather than made now). The CLI reduces every time
-# (:func:`fresh_reduction`); the worker looks the key up among the owner's kept reductions first
-# (:class:`jobs.reductions.KeptReductions`).
-ReduceFn = Callable[[SubstructureInput, str, Callable[[], ReducedPart]], tuple[ReducedPart, bool]]
+# how a job gets the reduction of one of its parts: (its reduction key, a thunk that reads the part's inputs
+# and reduces it) -> (the reduction, whether it was kept from earlier rather than made now). The CLI reduces
+# every time (:func:`fresh_reduction`); the worker looks the key up among the owner's kept reductions first
+# (:class:`jobs.reductions.KeptReductions`), and a kept part's matrices are never read.
+ReduceFn = Callable[[str, Callable[[], ReducedPart]], tuple[ReducedPart, bool]]
 KEY_VERSION = 1          # part of every reduction key: a change of what a reduction holds changes every key
 
 
-def fresh_reduction(sub: SubstructureInput, key: str, reduce: Callable[[], ReducedPart]) -> tuple[ReducedPart, bool]:
+def fresh_reduction(key: str, reduce: Callable[[], ReducedPart]) -> tuple[ReducedPart, bool]:
     """A :data:`ReduceFn` that keeps nothing: every part is reduced now."""
     return reduce(), False
 
@@ -76,18 +76,26 @@ def _matrices_of(mats: dict) -> dict:
             "damping": mats.get("damping")}
 
 
-def substructure_input(sub, mats: dict) -> SubstructureInput:
-    r = sub.reduce
-    reduce = None if r is None else ReduceSettings(
+def reduce_settings(r) -> Optional[ReduceSettings]:
+    """A part's ``reduce`` block as the core's :class:`ReduceSettings` (None: not reduced in the job)."""
+    return None if r is None else ReduceSettings(
         boundary=[tuple(d) for d in r.boundary], n_modes=r.n_modes, cutoff_hz=r.cutoff_hz,
         residual_dofs=[tuple(d) for d in r.residual_dofs], damping=r.damping, damping_table=r.damping_table,
         output_dofs=None if r.output_dofs is None else [tuple(d) for d in r.output_dofs],
         reference_point=r.reference_point)
+
+
+def _fluid_set(sub) -> Optional[list]:
+    return [tuple(d) for d in sub.fluid_set] if sub.fluid_set else None
+
+
+def substructure_input(sub, mats: dict) -> SubstructureInput:
+    reduce = reduce_settings(sub.reduce)
     kw = _matrices_of(mats)
     if mats.get("follower_correction") is not None:        # travels (and is reduced) with the K^g
         kw["geometric_stiffness"]["follower_correction"] = mats["follower_correction"]
     return SubstructureInput(name=sub.name, **kw, form=sub.form, n_boundary=sub.n_boundary,
-                             fluid_set=[tuple(d) for d in sub.fluid_set] if sub.fluid_set else None,
+                             fluid_set=_fluid_set(sub),
                              reduce=reduce, erd_stiffness=mats.get("erd_stiffness"),
                              n_erd=len(sub.erd_components or []), dtm=mats.get("dtm"), dtm_dofs=mats.get("dtm_dofs"),
                              modal_rigid=mats.get("modal_rigid"),
@@ -113,10 +121,25 @@ def _drawing(parts: dict[str, dict]) -> Optional[Drawing]:
     return sum(found[1:], found[0]) if found else None
 
 
+def reduce_job_part(spec: JobSpec, resolve: Resolver, name: str) -> ReducedPart:
+    """The reduction of part ``name`` of an analysis job, from that part's inputs alone (read now): what a
+    job does for each part it reduces and does not find kept, in the task that assembles or in a task of its
+    own when a job's parts are reduced side by side (:func:`freefree.substructures.reduce_part` with the
+    system's ``blocks``)."""
+    head = f"substructures[{name}]"
+    parts, _, _ = load_inputs(spec, resolve, only=head)
+    sub_spec = next(s for s in spec.substructures if s.name == name)
+    return reduce_part(substructure_input(sub_spec, parts[head]), spec.eigen.backend, spec_needs_blocks(spec))
+
+
 def load_model(spec: JobSpec, resolve: Resolver, reduce: ReduceFn = fresh_reduction) -> LoadedModel:
     """Read the inputs of an analysis job and build its model (:class:`LoadedModel`); each part reduced in
-    the job comes from ``reduce`` (its summary says whether it was ``reused`` and its ``key``)."""
-    parts, otms, inputs = load_inputs(spec, resolve)
+    the job comes from ``reduce`` (its summary says whether it was ``reused`` and its ``key``), keyed by
+    its inputs' hashes: the matrices of a part whose reduction ``reduce`` finds kept are not read at all
+    (their provenance is recorded), those of one it reduces are read for the reduction alone
+    (:func:`reduce_job_part`) and dropped after it."""
+    reduced_here = parts_reduced_in_job(spec) if spec.model is None else []
+    parts, otms, inputs = load_inputs(spec, resolve, not_read={f"substructures[{n}]" for n in reduced_here})
     if spec.model is not None:
         mats = parts["model"]
         kw = _matrices_of(mats)
@@ -127,14 +150,14 @@ def load_model(spec: JobSpec, resolve: Resolver, reduce: ReduceFn = fresh_reduct
             fluid_set=[tuple(d) for d in spec.model.fluid_set] if spec.model.fluid_set else None,
             labels=mats["_labels"])
         return LoadedModel(model, otms, inputs, None, _drawing(parts))
-    subs = [substructure_input(s, parts[f"substructures[{s.name}]"]) for s in spec.substructures]
     reduced, kept = {}, {}
-    for sub in subs:
-        if sub.form == "full" and sub.reduce is not None:
-            key = reduction_key(spec, sub.name, part_hashes(spec, sub.name, lambda k: inputs[k]["sha256"]))
-            reduced[sub.name], reused = reduce(sub, key, lambda sub=sub: reduce_part(
-                sub, spec.eigen.backend, spec_needs_blocks(spec)))
-            kept[sub.name] = {"reused": reused, "key": key}
+    for name in reduced_here:
+        key = reduction_key(spec, name, part_hashes(spec, name, lambda k: inputs[k]["sha256"]))
+        reduced[name], reused = reduce(key, lambda name=name: reduce_job_part(spec, resolve, name))
+        kept[name] = {"reused": reused, "key": key}
+    subs = [ReducedElsewhere(s.name, reduce_settings(s.reduce), _fluid_set(s), len(s.erd_components or []))
+            if s.name in reduced else substructure_input(s, parts[f"substructures[{s.name}]"])
+            for s in spec.substructures]
     system = assemble_system(subs, backend=spec.eigen.backend, reduced=reduced)
     for name, how in kept.items():
         system.summaries[name].update(how)

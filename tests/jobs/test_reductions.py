@@ -110,6 +110,40 @@ def test_parts_reduced_side_by_side_equal_one_task_and_a_later_job_reuses_them(s
     assert sorted(kept.used_by(rec["id"])) == sorted(par["substructures"][p]["key"] for p in ("vehicle", "payload"))
 
 
+def _count_reads(monkeypatch) -> list[str]:
+    """The labels of every matrix and DOF table the jobs layer reads from here on."""
+    import jobs.inputs as inputs
+    reads: list[str] = []
+    for name in ("read_matrix", "read_dof_table"):
+        real = getattr(inputs, name)
+
+        def counted(*a, real=real, **kw):
+            reads.append(kw["label"])
+            return real(*a, **kw)
+        monkeypatch.setattr(inputs, name, counted)
+    return reads
+
+
+def test_a_part_is_read_only_to_reduce_it(store_factory, launcher, tmp_path, monkeypatch):
+    """Each input of a part reduced in the job is read once, by the task that reduces it: the task that
+    assembles the reductions side by side and a later job that reuses them read none of the parts' matrices,
+    and still record every input's provenance (the same sha256 as the job that read them)."""
+    st = store_factory()
+    spec = stored_spec(st, "alice", launcher, tmp_path)
+    refs = sorted(k for k in parse_spec(spec).references() if not k.endswith(".drawing"))
+    reads = _count_reads(monkeypatch)
+    first, rec = run(st, "alice", spec, parallel=True)
+    assert rec["chunks"]["of"] == 2
+    assert sorted(label.split(" ")[0] for label in reads) == refs       # each once, in its chunk
+    del reads[:]
+    again, rec = run(st, "alice", spec, parallel=False)
+    assert [again["substructures"][p]["reused"] for p in ("vehicle", "payload")] == [True, True]
+    assert reads == []
+    assert again["provenance"]["inputs"] == first["provenance"]["inputs"]
+    assert sorted(again["provenance"]["inputs"]) == sorted(parse_spec(spec).references())
+    same(again, first)
+
+
 def test_another_owner_or_another_cutoff_does_not_reuse(store_factory, launcher, tmp_path):
     st = store_factory()
     alice = stored_spec(st, "alice", launcher, tmp_path)
