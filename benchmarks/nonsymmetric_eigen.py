@@ -94,6 +94,18 @@ def beam(n_elements: int) -> None:
     d2 = np.abs(a.eigenvalues[2:] - ref[2:]) / np.abs(ref[2:])
     print(f"eigenvalues (elastic) against geev of the dense (K - sigma M)^-1 M: max relative difference "
           f"{d2.max():.1e}")
+    # the exact eigenvalues of the stored pencil (freefree.validation.refined_eigen: Newton from ggev's pairs,
+    # residuals in 40-digit arithmetic), by which both double-precision solvers are judged
+    from freefree.validation.refined_eigen import refined_eigenpair
+    exact = np.array([complex(refined_eigenpair(Kd, Md, b.eigenvalues[i], b.vectors[:, i]).eigenvalue)
+                      for i in range(2, 10)])
+    err_new = np.abs(a.eigenvalues[2:] - exact) / np.abs(exact)
+    err_old = np.abs(b.eigenvalues[2:] - exact) / np.abs(exact)
+    print("eigenvalues (elastic) against the exact ones of the stored pencil (40-digit Newton refinement):")
+    print(f"  shift-invert: max relative error {err_new.max():.1e} (modes 3-10: "
+          f"{', '.join(f'{e:.0e}' for e in err_new)})")
+    print(f"  ggev:         max relative error {err_old.max():.1e} (modes 3-10: "
+          f"{', '.join(f'{e:.0e}' for e in err_old)})")
 
 
 def block(n_dof: int, modes: int) -> None:

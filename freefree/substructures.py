@@ -459,6 +459,6 @@ def substructure_dof_otm(assembly: Assembly, name: str, n_dof: int, dof: Sequenc
     return sp.csr_matrix(A)
 
 
-__all__ = ["ReducedPart", "reduce_part", "needs_blocks", "substructure_dof_otm", "erd_form_sum", "ReduceSettings", "SubstructureInput", "System", "reduced_cb", "received_cb", "cb_damping",
-           "assemble_system",
-           "interface_force_otm", "VISCOUS"]
+__all__ = ["ReducedPart", "ReducedElsewhere", "Part", "reduce_part", "needs_blocks", "substructure_dof_otm",
+           "erd_form_sum", "ReduceSettings", "SubstructureInput", "System", "reduced_cb", "received_cb", "cb_damping",
+           "assemble_system", "interface_force_otm", "VISCOUS"]

@@ -1,0 +1,64 @@
+"""The high-precision eigenvalue reference (freefree.validation.refined_eigen) against closed forms, and the
+follower beam's shift-invert eigenvalues against it: the exact eigenvalues of the stored pencil, which no
+double-precision solver reaches better than the rounding of its matrices allows."""
+import mpmath
+import numpy as np
+import pytest
+
+import freefree.eigen as eigen
+from freefree.analysis import EigenSettings, analyse_case
+from freefree.errors import SolverError
+from freefree.validation.refined_eigen import refined_eigenpair
+from tests.core.test_eigen_general import FOLLOWER, follower_beam
+
+
+def test_a_symmetric_pencil_to_forty_digits():
+    """(K, M) = ([[2, -1], [-1, 2]], I): eigenvalues 1 and 3, from starts good to two digits."""
+    K = np.array([[2.0, -1.0], [-1.0, 2.0]])
+    for lam0, x0, exact in ((1.02, [1.0, 0.97], 1), (2.95, [1.0, -1.1], 3)):
+        r = refined_eigenpair(K, np.eye(2), lam0, np.array(x0))
+        assert abs(r.eigenvalue - exact) < mpmath.mpf(10) ** -30 and r.residual < 1e-30 and r.steps <= 12
+
+
+def test_a_generalized_pencil_with_an_irrational_eigenvalue():
+    """K = [[2, 1], [1, 3]], M = diag(1, 2): det(K - l M) = 2 l^2 - 7 l + 5 = 0, l = (7 +- sqrt(9)) / 4 = 1, 2.5;
+    and K = [[1, 1], [0, 2]] (nonsymmetric), M = I: 1 and 2, with K = [[0, 1], [2, 0]]: l = +- sqrt 2."""
+    r = refined_eigenpair(np.array([[2.0, 1.0], [1.0, 3.0]]), np.diag([1.0, 2.0]), 2.45, np.array([1.0, 0.52]))
+    assert abs(r.eigenvalue - mpmath.mpf("2.5")) < mpmath.mpf(10) ** -30
+    r = refined_eigenpair(np.array([[0.0, 1.0], [2.0, 0.0]]), np.eye(2), 1.4, np.array([1.0, 1.4]))
+    assert abs(r.eigenvalue ** 2 - 2) < mpmath.mpf(10) ** -30           # in the reference's 40 digits
+
+
+def test_a_complex_pair():
+    """K = [[0, 1], [-1, 0]], M = I: eigenvalues +- i, eigenvector (1, i) for i."""
+    r = refined_eigenpair(np.array([[0.0, 1.0], [-1.0, 0.0]]), np.eye(2), 0.02 + 0.97j, np.array([1.0, 0.95j]))
+    assert abs(r.eigenvalue - 1j) < mpmath.mpf(10) ** -30
+
+
+def test_a_defective_eigenvalue_is_refused_and_a_semisimple_one_is_exact():
+    """A Jordan block ([[1, 1], [0, 1]]): Newton converges only linearly there, and is refused at the step
+    limit; a repeated semisimple eigenvalue (K = M = I) comes out exact."""
+    with pytest.raises(SolverError, match="not converged|does not contract"):
+        refined_eigenpair(np.array([[1.0, 1.0], [0.0, 1.0]]), np.eye(2), 1.01, np.array([1.0, 0.01]))
+    assert refined_eigenpair(np.eye(3), np.eye(3), 1.001, np.array([1.0, 0.5, 0.2])).eigenvalue == 1
+
+
+def test_follower_beam_eigenvalues_against_the_exact_ones(monkeypatch):
+    """202 DOF: the shift-invert (sparse LU, Arnoldi) eigenvalues of the elastic modes equal the exact
+    eigenvalues of the stored pencil (refined from ggev's pairs, an independent start) to 1e-8, closer than
+    ggev's own; at 2,002 DOF (benchmarks/nonsymmetric_eigen.py) the rounding of the matrices alone moves the
+    lowest elastic eigenvalue by about 1e-5, for every double-precision solver."""
+    em = follower_beam(100)
+    sol = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method="lanczos")).solution
+    assert sol.solver["method"] == "shift-invert-general"
+    monkeypatch.setattr(eigen, "GGEV_MAX", 10 ** 9)
+    r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10))
+    ref, K = r.solution, r.stiffness
+    assert ref.solver["method"] == "dense-general"
+    Kd, Md = K.to_dense(), em.M.to_dense()
+    pairs = [refined_eigenpair(Kd, Md, ref.eigenvalues[i], ref.vectors[:, i]) for i in range(2, 10)]
+    assert max(p.residual for p in pairs) < 1e-30
+    exact = np.array([complex(p.eigenvalue) for p in pairs])
+    err = np.abs(sol.eigenvalues[2:] - exact) / np.abs(exact)
+    err_ggev = np.abs(ref.eigenvalues[2:] - exact) / np.abs(exact)
+    assert err.max() < 1e-8 and err.max() < err_ggev.max()
