@@ -21,11 +21,11 @@ STALE = 1.5
 
 @pytest.fixture
 def follower_files(tmp_path):
-    """A 1000-DOF beam with follower prestress (nonsymmetric K^cor): one dense scipy.linalg.eig of several
+    """A 1,600-DOF beam with follower prestress (nonsymmetric K^cor): one dense scipy.linalg.eig of several
     seconds, during which the worker's interpreter does not run."""
     from freefree.builders.beam2d import planar_beam
     from freefree.formats.matrices import write_dof_table
-    n = 500
+    n = 800          # about 8 s of ggev on a quiet 2-core machine (at 1,000 DOF it took 2 s, too short)
     b = planar_beam(n_elements=n, length=1.0, mass_per_length=10.0, EI=1000.0, compression=2000.0)
     write_dof_table(tmp_path / "dofs.csv", b.dofs)
     for name, A in (("M", b.mass), ("K", b.stiffness), ("KG", b.geometric_stiffness["follower"]),
@@ -68,7 +68,7 @@ def test_long_lapack_call_and_queued_chunks_are_not_taken_for_lost_workers(redis
                               "geometric_stiffness": {"follower": ids["KG"]}, "follower_correction": ids["KC"]},
                     "erd": {"components": [2, 6], "cset": [[1, 2], [n + 1, 2]]},
                     # a third of the modes or more: every pair by LAPACK ggev, one long GIL-holding call
-                    "eigen": {"n_modes": 340, "method": "dense"},
+                    "eigen": {"n_modes": 540, "method": "dense"},
                     "cases": [{"name": "follower", "prestress": ["follower", "follower_correction"]}]}
         # both queued before the worker starts: it runs the chunked job's dispatch first, then the long
         # job, while the three chunks wait behind it
