@@ -328,6 +328,7 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         return "unknown" if rec is None else rec["status"]
     if claim.retaken:
         log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
+    hold("chunk-claimed")
     stop = Heartbeat(store, job_id, heartbeat_seconds)
     try:
         spec = parse_spec(rec["spec"])
@@ -355,8 +356,9 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
 def hold(point: str) -> None:
     """A test hook at a crash window: with ``FREEFREE_HOLD_AT`` = "<point>:<seconds>" the process logs that
     it holds at ``point`` (with its pid) and waits there, so that a test can kill it inside the window
-    (after a reduction is kept and before its chunk is marked done: "reduction-kept"; after every chunk is
-    done and before the join's result is written: "chunks-done"). Unset, it does nothing."""
+    (after a chunk is claimed, its runner recorded, and before its work: "chunk-claimed"; after a reduction
+    is kept and before its chunk is marked done: "reduction-kept"; after every chunk is done and before the
+    join's result is written: "chunks-done"). Unset, it does nothing."""
     where, _, seconds = os.environ.get("FREEFREE_HOLD_AT", "").partition(":")
     if where == point:
         log.warning("holding at %s (pid %d) for %s s", point, os.getpid(), seconds)

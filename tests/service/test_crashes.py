@@ -247,7 +247,7 @@ def test_redis_restart_loses_no_queued_job(database_url, tmp_path, beam_spec, pe
 
 @pytest.fixture
 def slow_frf_ids(tmp_path):
-    """A 1200-DOF beam whose direct FRF over 200 points takes a few seconds per chunk (50 ms a point here)."""
+    """A 1200-DOF beam and a direct FRF over 200 points in two chunks (about a second each here)."""
     from freefree.builders.beam2d import planar_beam
     from freefree.formats.matrices import write_dof_table
     n = 600
@@ -270,11 +270,13 @@ def slow_frf_ids(tmp_path):
 def test_a_chunk_whose_pool_process_is_killed_runs_again_at_once(redis_env, database_url, tmp_path, slow_frf_ids):
     """The pool process inside an FRF chunk is SIGKILLed; Celery hands the chunk's message back and the
     redelivery runs it again at once (its recorded runner is dead), not after the stale sweep (300 s here),
-    and without a new attempt."""
+    and without a new attempt. Each chunk holds 3 s once claimed (the test hook), so that the kill lands
+    inside one however fast the machine solves it."""
     folder, spec = slow_frf_ids
     queue = f"freefree-chunk-{uuid.uuid4().hex[:8]}"
     env = base_env(FREEFREE_BROKER_URL=redis_env["broker_url"], FREEFREE_QUEUE=queue,
-                   FREEFREE_STALE_AFTER_SECONDS=300, FREEFREE_HEARTBEAT_SECONDS=0.5, **_db_env(database_url))
+                   FREEFREE_STALE_AFTER_SECONDS=300, FREEFREE_HEARTBEAT_SECONDS=0.5, FREEFREE_HOLD_AT="chunk-claimed:3",
+                   **_db_env(database_url))
     serve, url = _serve(tmp_path, free_port(), env, "serve.log")
     worker = _worker(tmp_path, env, "worker.log")
     try:
