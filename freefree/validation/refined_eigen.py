@@ -1,15 +1,15 @@
 """An eigenvalue of a stored pencil to many digits: the reference the double-precision solvers are judged by.
 
-The matrices K and M a job gives are double-precision numbers; each has exact eigenvalues. A solver that
-works in double precision finds those of a pencil a rounding away, and for the lowest elastic modes of a
-finely meshed structure that rounding moves them by about
+The matrices K and M a job gives are double-precision numbers; each pencil has exact eigenvalues. A
+backward-stable solver in double precision finds those of a pencil within about eps ||K|| of the stored
+one, which for the lowest elastic modes of a finely meshed structure may move them by up to
 
     eps lambda_max / lambda_i        (eps = 2.2e-16; lambda_max ~ the stiffest element's k / m)
 
 relative (the low modes live on the cancellation of large element terms in K x). On the 1,000-element
-follower beam of benchmarks/nonsymmetric_eigen.py, lambda_max / lambda_3 is about 10^11, so no two double-
-precision solvers need agree there to better than 1e-5; to tell how close each one is, this module computes
-the exact eigenvalue by Newton's method on
+follower beam of benchmarks/nonsymmetric_eigen.py lambda_max / lambda_3 is about 7e12, so that bound is
+about 2e-3 and two solvers need not agree to 1e-8; to tell how close each one is, this module computes the
+exact eigenvalue by Newton's method on
 
     F(x, lambda) = [(K - lambda M) x; c' x - 1] = 0
 

@@ -46,8 +46,8 @@ def test_a_defective_eigenvalue_is_refused_and_a_semisimple_one_is_exact():
 def test_follower_beam_eigenvalues_against_the_exact_ones(monkeypatch):
     """202 DOF: the shift-invert (sparse LU, Arnoldi) eigenvalues of the elastic modes equal the exact
     eigenvalues of the stored pencil (refined from ggev's pairs, an independent start) to 1e-8, closer than
-    ggev's own; at 2,002 DOF (benchmarks/nonsymmetric_eigen.py) the rounding of the matrices alone moves the
-    lowest elastic eigenvalue by about 1e-5, for every double-precision solver."""
+    ggev's own; at 2,002 DOF (benchmarks/nonsymmetric_eigen.py) double precision guarantees the lowest
+    elastic eigenvalue only to about 2e-3 (eps lambda_max / lambda_3), and freefree's is 4e-6 off."""
     em = follower_beam(100)
     sol = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method="lanczos")).solution
     assert sol.solver["method"] == "shift-invert-general"
