@@ -66,8 +66,10 @@ def run_freefree(n_dof: int, modes: int, backend: str, algorithm: str = "auto") 
                      EigenSettings(n_modes=modes, method="lanczos", backend=backend, algorithm=algorithm))
     seconds = time.perf_counter() - t0
     f = [m["frequency_hz"] for m in r["modes"]]
-    return {"seconds": seconds, "n": solid.K.shape[0], "f": f, "backend": r["solver"]["backend"],
-            "factor_mb": r["solver"]["factor_nnz"] * 8 / 1e6, "max_rigid_hz": r["max_rigid_frequency_hz"],
+    sv = r["solver"]
+    return {"seconds": seconds, "n": solid.K.shape[0], "f": f, "backend": sv["backend"],
+            "factor_s": sv["factor_seconds"], "krylov_s": sv["solve_seconds"] + sv["orthogonalization_seconds"],
+            "factor_mb": sv["factor_nnz"] * 8 / 1e6, "max_rigid_hz": r["max_rigid_frequency_hz"],
             "solves": r["solver"]["operator_solves"], "passes": r["solver"]["block_passes"],
             "solve_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - rss_before}
 
@@ -97,20 +99,23 @@ def run_plain(n_dof: int, modes: int, factor: str, sigma: float) -> dict:
     # its own (the thread setup freefree's ARPACK runs in: the strongest form of the baseline)
     limits = {"default": threadpool_limits(1), "pardiso": contextlib.nullcontext(),
               "pardiso-openblas1": sequential_openblas()}[factor]
+    phases = {}
     with limits:
         if factor == "default":
             w, _ = spla.eigsh(K, k=modes, M=M, sigma=sigma, which="LM")
             fmb = None
         else:
             f = factorize((K - sigma * M).tocsr(), symmetric=True, backend="pardiso")
+            t1 = time.perf_counter()
             solve = CountedSolve(f)
             op = spla.LinearOperator(K.shape, matvec=solve, dtype=float)
             w, _ = spla.eigsh(K, k=modes, M=M, sigma=sigma, OPinv=op, which="LM")
             fmb = f.factor_nnz * 8 / 1e6
+            phases = {"factor_s": t1 - t0, "krylov_s": time.perf_counter() - t1}
     seconds = time.perf_counter() - t0
     w = np.sort(w)
     return {"seconds": seconds, "n": K.shape[0], "f": (np.sqrt(np.abs(w)) / 2 / np.pi).tolist(),
-            "factor_mb": fmb, "passes": solve.calls if factor != "default" else None}
+            "factor_mb": fmb, "passes": solve.calls if factor != "default" else None, **phases}
 
 
 def plain_shift(n_dof: int) -> dict:
@@ -205,8 +210,9 @@ def main() -> None:
     print(f"# ERD + control + {a.modes} modes, 3D hex block with dead-load K^g; "
           f"{os.cpu_count()} CPUs; seconds, peak RSS MB of the row's process")
     print("| DOF | method | seconds | x faster than scipy default | x faster than eigsh + PARDISO | "
+          "factorization s | Krylov phase s (x faster than eigsh + PARDISO's) | "
           "passes over the factor | peak RSS MB | solve's memory MB | factor MB | mode 7 Hz | max rigid Hz |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in a.sizes:
         kinds = ["freefree-auto", "freefree-block", "eigsh-pardiso", "eigsh-pardiso-openblas1"]
         if n <= a.superlu_max:
@@ -225,7 +231,7 @@ def main() -> None:
         plain = rows.get("eigsh-pardiso")
         for k, r in rows.items():
             if r is None or "seconds" not in r:
-                print(f"| {n} | {k} | {r} | | | | | | | | |")
+                print(f"| {n} | {k} | {r} | | | | | | | | | | |")
                 continue
             speed = f"{base['seconds'] / r['seconds']:.1f}" if base and "seconds" in base else ""
             vs_plain = f"{plain['seconds'] / r['seconds']:.2f}" if plain and "seconds" in plain else ""
@@ -234,7 +240,12 @@ def main() -> None:
             rig = f"{r['max_rigid_hz']:.1e}" if r.get("max_rigid_hz") is not None else ""
             label = k + (f" ({r['backend']})" if "backend" in r else "")
             solve_mb = f"{r['solve_mb']:.0f}" if "solve_mb" in r else ""
-            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {vs_plain} | {r.get('passes') or ''} | "
+            fac = f"{r['factor_s']:.2f}" if "factor_s" in r else ""
+            kry = f"{r['krylov_s']:.2f}" if "krylov_s" in r else ""
+            if kry and plain and "krylov_s" in plain:
+                kry += f" ({plain['krylov_s'] / r['krylov_s']:.2f})"
+            print(f"| {r['n']} | {label} | {r['seconds']:.2f} | {speed} | {vs_plain} | {fac} | {kry} | "
+                  f"{r.get('passes') or ''} | "
                   f"{r['peak_rss_mb']:.0f} | {solve_mb} | {fmb} | {f_el:.4f} | {rig} |", flush=True)
     if a.crossover:
         print()
