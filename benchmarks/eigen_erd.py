@@ -97,10 +97,11 @@ def run_plain(n_dof: int, modes: int, factor: str, sigma: float) -> dict:
     # scipy's default on one thread (SuperLU is sequential; OpenBLAS's threads only slow ARPACK's small
     # products); eigsh + PARDISO with the threads a user gets, or with OpenBLAS on one thread and MKL on
     # its own (the thread setup freefree's ARPACK runs in: the strongest form of the baseline)
-    limits = {"default": threadpool_limits(1), "pardiso": contextlib.nullcontext(),
-              "pardiso-openblas1": sequential_openblas()}[factor]
+    # factories, called for this row's setup only: a threadpool_limits applies its limit when it is made
+    limits = {"default": lambda: threadpool_limits(1), "pardiso": contextlib.nullcontext,
+              "pardiso-openblas1": sequential_openblas}[factor]
     phases = {}
-    with limits:
+    with limits():
         if factor == "default":
             w, _ = spla.eigsh(K, k=modes, M=M, sigma=sigma, which="LM")
             fmb = None

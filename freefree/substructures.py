@@ -37,7 +37,7 @@ array([[ 1., -1.,  0.],
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Mapping, Optional, Sequence, Union
+from typing import ClassVar, Mapping, Optional, Sequence, Union
 
 import numpy as np
 import scipy.sparse as sp
@@ -103,8 +103,8 @@ class ReducedElsewhere:
     reduce: ReduceSettings
     fluid_set: Optional[Sequence[Sequence[int]]] = None
     n_erd: int = 0
-    form: str = "full"
-    fluid_blocks: None = None
+    form: ClassVar[str] = "full"                 # as a SubstructureInput reads: a full part, reduced
+    fluid_blocks: ClassVar[None] = None          # (only an uploaded CB model brings stored blocks)
 
 
 Part = Union[SubstructureInput, ReducedElsewhere]     # what assemble_system takes

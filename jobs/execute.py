@@ -299,10 +299,10 @@ def _chunk_result(store: Store, rec: dict, spec: JobSpec, chunk: int, n: int, ma
     """What chunk ``chunk`` of ``n`` computes, as its partial result: its share of the frequency grid, or
     its part's reduction kept in the store ({"part", "key", "reused", "seconds"})."""
     resolve, job_id = store_resolver(store, rec["owner"]), rec["id"]
-    if chunk_kind(rec) is ChunkKind.FRF:
+    if chunk_kind(rec) is ChunkKind.FRF:          # its parts' reductions taken where kept, and kept where made
         return to_json_ready(run_job(spec, resolve, _progress(store, job_id, False), max_frequencies=max_frequencies,
                                      frf_chunk=(chunk, n), shapes_sink=shapes_sink(store, job_id) if chunk == 0
-                                     else None))
+                                     else None, reduce=KeptReductions(Reductions(store), rec["owner"], job_id)))
     t0 = time.perf_counter()
     name = parts_reduced_in_job(spec)[chunk]
     key = reduction_key(spec, name, part_hashes(spec, name, input_sha256(spec, resolve)))
@@ -328,9 +328,9 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         return "unknown" if rec is None else rec["status"]
     if claim.retaken:
         log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
-    hold("chunk-claimed")
     stop = Heartbeat(store, job_id, heartbeat_seconds)
     try:
+        hold("chunk-claimed")
         spec = parse_spec(rec["spec"])
         part, error = _classified(lambda: _chunk_result(store, rec, spec, chunk, n, max_frequencies), job_id,
                                   time_limits)
@@ -356,9 +356,9 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
 def hold(point: str) -> None:
     """A test hook at a crash window: with ``FREEFREE_HOLD_AT`` = "<point>:<seconds>" the process logs that
     it holds at ``point`` (with its pid) and waits there, so that a test can kill it inside the window
-    (after a chunk is claimed, its runner recorded, and before its work: "chunk-claimed"; after a reduction
-    is kept and before its chunk is marked done: "reduction-kept"; after every chunk is done and before the
-    join's result is written: "chunks-done"). Unset, it does nothing."""
+    (after a chunk is claimed, its runner recorded and its heartbeat started, before its work:
+    "chunk-claimed"; after a reduction is kept and before its chunk is marked done: "reduction-kept"; after
+    every chunk is done and before the join's result is written: "chunks-done"). Unset, it does nothing."""
     where, _, seconds = os.environ.get("FREEFREE_HOLD_AT", "").partition(":")
     if where == point:
         log.warning("holding at %s (pid %d) for %s s", point, os.getpid(), seconds)

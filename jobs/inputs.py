@@ -71,17 +71,22 @@ def _provenance(key: str, ref: MatrixRef, r: ResolvedInput) -> dict:
 
 
 def _file_sha256(key: str, ref: MatrixRef, path: Path) -> str:
-    """sha256 of a file by path (the CLI's inputs), hashed once per (path, size, modification time): a job
-    hashes a part's files for its reduction key before it reads them, and records them after."""
+    """sha256 of a file by path (the CLI's inputs), hashed once per version of the file (device, inode, size,
+    modification and change times): a job hashes a part's files for its reduction key before it reads them,
+    and records them after."""
+    label = f"{key} ({ref.id or ref.path})"
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{label}: file not found ({path})")
+    st = path.stat()
     try:
-        st = Path(path).stat()
-    except OSError:
-        raise InputError(f"{key} ({ref.id or ref.path}): file not found ({path})") from None
-    return _sha256_of_version(str(path), st.st_size, st.st_mtime_ns)
+        return _sha256_of_version(str(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    except OSError as exc:
+        raise InputError(f"{label}: cannot be read ({exc.strerror or exc})") from None
 
 
 @functools.lru_cache(maxsize=1024)
-def _sha256_of_version(path: str, size: int, mtime_ns: int) -> str:
+def _sha256_of_version(path: str, *version: int) -> str:
     return sha256_file(path)
 
 

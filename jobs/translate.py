@@ -62,7 +62,7 @@ def reduction_key(spec: JobSpec, name: str, hashes: Mapping[str, list]) -> str:
     sub = next(s for s in spec.substructures if s.name == name)
     doc = {"version": KEY_VERSION, "inputs": dict(hashes), "reduce": sub.reduce.model_dump(mode="json"),
            "fluid_set": sub.fluid_set and [list(d) for d in sub.fluid_set],
-           "erd": [sub.erd_point and list(sub.erd_point), sub.erd_components], "n_erd": len(sub.erd_components or []),
+           "erd": [sub.erd_point and list(sub.erd_point), sub.erd_components], "n_erd": _n_erd(sub),
            "backend": spec.eigen.backend, "blocks": spec_needs_blocks(spec)}
     canonical = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
@@ -85,8 +85,14 @@ def reduce_settings(r) -> Optional[ReduceSettings]:
         reference_point=r.reference_point)
 
 
-def _fluid_set(sub) -> Optional[list]:
-    return [tuple(d) for d in sub.fluid_set] if sub.fluid_set else None
+def _fluid_set(part) -> Optional[list]:
+    """A part's (or the model's) fluid set as DOF tuples, None without one."""
+    return [tuple(d) for d in part.fluid_set] if part.fluid_set else None
+
+
+def _n_erd(sub) -> int:
+    """R of a part's ERD-form addition: its number of ERD components (0 without one)."""
+    return len(sub.erd_components or [])
 
 
 def substructure_input(sub, mats: dict) -> SubstructureInput:
@@ -97,7 +103,7 @@ def substructure_input(sub, mats: dict) -> SubstructureInput:
     return SubstructureInput(name=sub.name, **kw, form=sub.form, n_boundary=sub.n_boundary,
                              fluid_set=_fluid_set(sub),
                              reduce=reduce, erd_stiffness=mats.get("erd_stiffness"),
-                             n_erd=len(sub.erd_components or []), dtm=mats.get("dtm"), dtm_dofs=mats.get("dtm_dofs"),
+                             n_erd=_n_erd(sub), dtm=mats.get("dtm"), dtm_dofs=mats.get("dtm_dofs"),
                              modal_rigid=mats.get("modal_rigid"),
                              fluid_blocks=(mats["fluid_block"], mats["structure_block"]) if mats.get("fluid_block")
                              is not None else None)
@@ -147,7 +153,7 @@ def load_model(spec: JobSpec, resolve: Resolver, reduce: ReduceFn = fresh_reduct
             dofs=kw["dofs"], mass=kw["M"], stiffness=kw["K"], geometric_stiffness=kw["geometric_stiffness"],
             follower_correction=mats.get("follower_correction"), erd_mass=mats.get("erd_mass"),
             erd_stiffness=mats.get("erd_stiffness"), damping=kw["damping"],
-            fluid_set=[tuple(d) for d in spec.model.fluid_set] if spec.model.fluid_set else None,
+            fluid_set=_fluid_set(spec.model),
             labels=mats["_labels"])
         return LoadedModel(model, otms, inputs, None, _drawing(parts))
     reduced, kept = {}, {}
@@ -155,7 +161,7 @@ def load_model(spec: JobSpec, resolve: Resolver, reduce: ReduceFn = fresh_reduct
         key = reduction_key(spec, name, part_hashes(spec, name, lambda k: inputs[k]["sha256"]))
         reduced[name], reused = reduce(key, lambda name=name: reduce_job_part(spec, resolve, name))
         kept[name] = {"reused": reused, "key": key}
-    subs = [ReducedElsewhere(s.name, reduce_settings(s.reduce), _fluid_set(s), len(s.erd_components or []))
+    subs = [ReducedElsewhere(name=s.name, reduce=reduce_settings(s.reduce), fluid_set=_fluid_set(s), n_erd=_n_erd(s))
             if s.name in reduced else substructure_input(s, parts[f"substructures[{s.name}]"])
             for s in spec.substructures]
     system = assemble_system(subs, backend=spec.eigen.backend, reduced=reduced)

@@ -15,15 +15,15 @@ exact eigenvalue by Newton's method on
 
 (Dongarra, Moler and Wilkinson's refinement): each correction solves the bordered system
 
-    J [dx; dlambda] = -F,     J = [[K - lambda_k M, -M x_k], [c', 0]]      (c = x_0 / (x_0' x_0))
+    J [dx; dlambda] = -F,     J = [[K - lambda_k M, -M x_k], [c', 0]]      (c = conj(x_0) / (x_0^H x_0))
 
 with J factorized in double precision (a sparse LU at the iterate rounded to double), while F is evaluated
 in ``digits``-digit arithmetic (mpmath) on the stored entries taken exactly, and x and lambda are kept in
 it. The iteration converges quadratically until J's own rounding limits each correction to about
 kappa(J) eps relative, and linearly at that rate after, so from a start good to a few digits it reaches
 the high-precision round-off in a handful of steps; the final relative residual ||(K - lambda M) x|| /
-||K x|| says how far it got (about 1e-30 at 40 digits). A semisimple eigenvalue (not a defective one);
-complex ones (flutter) in complex arithmetic.
+||K x|| says how far it got (about 1e-30 at 40 digits). A simple eigenvalue only (J is singular at a
+multiple one); complex ones (flutter) in complex arithmetic.
 
 Example: the pencil diag(1, 3), identity, started near 3:
 
@@ -60,7 +60,7 @@ def _bordered(K: sp.csr_matrix, M: sp.csr_matrix, lam, x: np.ndarray, c: np.ndar
     try:
         return spla.splu(J)
     except RuntimeError as exc:
-        raise SolverError(f"refined_eigenpair: Newton's bordered matrix is singular ({exc}): a defective "
+        raise SolverError(f"refined_eigenpair: Newton's bordered matrix is singular ({exc}): a multiple "
                           "eigenvalue, or a start too far off") from None
 
 
@@ -79,10 +79,10 @@ class _HighPrecisionMatrix:
 
 def refined_eigenpair(K, M, lam0: complex, x0: np.ndarray, *, digits: int = 40, tol: float | None = None,
                       max_steps: int = 30) -> RefinedPair:
-    """The eigenvalue of (K, M) nearest a start (lam0, x0) good to a few digits, refined to ``digits``
+    """The eigenvalue of (K, M) near a start (lam0, x0) good to a few digits, refined to ``digits``
     digits (see the module docstring) until the relative residual is at most ``tol`` (default
     10^(10 - digits), above that arithmetic's round-off). K, M: dense or sparse, square; a start whose
-    iteration does not converge (a defective eigenvalue, a start too far off) raises SolverError."""
+    iteration does not converge (a multiple eigenvalue, a start too far off) raises SolverError."""
     import mpmath                       # pure Python; a test dependency (pyproject's "test" extra)
     mp = mpmath.MPContext()             # a context of its own: the caller's mpmath precision is left alone
     mp.dps = digits
@@ -106,7 +106,7 @@ def refined_eigenpair(K, M, lam0: complex, x0: np.ndarray, *, digits: int = 40, 
             return RefinedPair(lam, residual, step - 1)
         if residual > 0.5 * last:
             raise SolverError(f"refined_eigenpair: the Newton iteration does not contract (residual "
-                              f"{residual:.1e} after {step - 1} steps): a defective eigenvalue, or a start too "
+                              f"{residual:.1e} after {step - 1} steps): a multiple eigenvalue, or a start too "
                               "far off")
         last = residual
         d = _bordered(K, M, to_double(lam), np.array([to_double(v) for v in x], dtype=dtype), c).solve(

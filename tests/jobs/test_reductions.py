@@ -144,6 +144,26 @@ def test_a_part_is_read_only_to_reduce_it(store_factory, launcher, tmp_path, mon
     same(again, first)
 
 
+def test_frequency_response_chunks_take_the_kept_reductions(store_factory, launcher, tmp_path, monkeypatch):
+    """A direct frequency response in two chunks: the first job reduces both parts side by side, a second
+    job (nothing left to reduce, so split by frf.chunks) has each chunk take both kept reductions, reading
+    none of the parts' matrices, and equals the first."""
+    st = store_factory()
+    spec = stored_spec(st, "alice", launcher, tmp_path)
+    spec["frf"] = {**spec["frf"], "method": "direct", "chunks": 2, "damping": {"structural": 0.02}}
+    first, rec = run(st, "alice", spec, parallel=True)
+    assert rec["chunks"]["kind"] == "reductions"
+    reads = _count_reads(monkeypatch)
+    again, rec = run(st, "alice", spec, parallel=True)
+    assert rec["chunks"]["kind"] == "frf" and rec["chunks"]["of"] == 2, rec["chunks"]
+    assert [again["substructures"][p]["reused"] for p in ("vehicle", "payload")] == [True, True]
+    assert reads == []
+    for result in (first, again):              # how the response was split is its solver record's business
+        for case in result["cases"]:
+            case["frf"].pop("solver")
+    same(again, first)
+
+
 def test_another_owner_or_another_cutoff_does_not_reuse(store_factory, launcher, tmp_path):
     st = store_factory()
     alice = stored_spec(st, "alice", launcher, tmp_path)

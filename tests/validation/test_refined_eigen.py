@@ -35,12 +35,15 @@ def test_a_complex_pair():
     assert abs(r.eigenvalue - 1j) < mpmath.mpf(10) ** -30
 
 
-def test_a_defective_eigenvalue_is_refused_and_a_semisimple_one_is_exact():
-    """A Jordan block ([[1, 1], [0, 1]]): Newton converges only linearly there, and is refused at the step
-    limit; a repeated semisimple eigenvalue (K = M = I) comes out exact."""
-    with pytest.raises(SolverError, match="not converged|does not contract"):
-        refined_eigenpair(np.array([[1.0, 1.0], [0.0, 1.0]]), np.eye(2), 1.01, np.array([1.0, 0.01]))
-    assert refined_eigenpair(np.eye(3), np.eye(3), 1.001, np.array([1.0, 0.5, 0.2])).eigenvalue == 1
+def test_a_multiple_eigenvalue_is_refused():
+    """Newton's bordered matrix is singular at a double eigenvalue (diag(1, 3, 3), and the same pencil
+    rotated) and at a Jordan block ([[1, 1], [0, 1]]): each is refused, not returned."""
+    Q, _ = np.linalg.qr(np.random.default_rng(3).standard_normal((3, 3)))
+    for K, lam0, x0 in ((np.diag([1.0, 3.0, 3.0]), 2.99, [0.01, 1.0, 0.5]),
+                        (Q @ np.diag([1.0, 3.0, 3.0]) @ Q.T, 2.99, Q @ np.array([0.01, 1.0, 0.5])),
+                        (np.array([[1.0, 1.0], [0.0, 1.0]]), 1.01, [1.0, 0.01])):
+        with pytest.raises(SolverError, match="multiple eigenvalue|not converged"):
+            refined_eigenpair(K, np.eye(K.shape[0]), lam0, np.asarray(x0))
 
 
 def test_follower_beam_eigenvalues_against_the_exact_ones(monkeypatch):
