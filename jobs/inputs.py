@@ -91,11 +91,13 @@ def _sha256_of_version(path: str, *version: int) -> str:
 
 
 def load_inputs(spec: JobSpec, resolve: Resolver, only: Optional[str] = None,
-                not_read: Collection[str] = ()) -> tuple[dict[str, dict], dict[str, object], dict[str, dict]]:
+                not_read: Collection[str] = (), drawings: bool = True
+                ) -> tuple[dict[str, dict], dict[str, object], dict[str, dict]]:
     """Read every referenced input (with ``only``, those of that part alone): the matrices per part
     ("model" or "substructures[<name>]"), the FRF output matrices (OTMs) by output name, and each input's
     provenance (reference, sha256). The parts named in ``not_read`` (their reductions come from elsewhere)
-    have their provenance recorded but their matrices not read, their drawing excepted."""
+    have their provenance recorded but their matrices not read, their drawing excepted; without
+    ``drawings`` no drawing is read (a reduction does not use one)."""
     inputs: dict[str, dict] = {}
     parts: dict[str, dict] = {}
     otms: dict[str, object] = {}
@@ -103,7 +105,7 @@ def load_inputs(spec: JobSpec, resolve: Resolver, only: Optional[str] = None,
         head, rest = split_reference_key(key)
         if only is not None and head != only:
             continue
-        if head in not_read and rest != "drawing":
+        if (head in not_read and rest != "drawing") or (rest == "drawing" and not drawings):
             inputs[key] = _provenance(key, ref, resolve(key, ref))
             continue
         value, label = load_input(key, ref, resolve, inputs)

@@ -133,7 +133,7 @@ def reduce_job_part(spec: JobSpec, resolve: Resolver, name: str) -> ReducedPart:
     own when a job's parts are reduced side by side (:func:`freefree.substructures.reduce_part` with the
     system's ``blocks``)."""
     head = f"substructures[{name}]"
-    parts, _, _ = load_inputs(spec, resolve, only=head)
+    parts, _, _ = load_inputs(spec, resolve, only=head, drawings=False)
     sub_spec = next(s for s in spec.substructures if s.name == name)
     return reduce_part(substructure_input(sub_spec, parts[head]), spec.eigen.backend, spec_needs_blocks(spec))
 
