@@ -1,9 +1,12 @@
 """A job split into chunks, each run by its own worker task, the last to finish joining them: which kind
-of chunks, how many, and which of them still wait for a worker. Two kinds (:class:`ChunkKind`): a direct
-frequency response split into chunks of its frequency grid (joined by :func:`jobs.runners.join_chunks`), and
-the parts an analysis job reduces, one reduction a chunk (joined by assembling the system from the kept
-reductions, :mod:`jobs.reductions`). Both go through the same record marks, claims, resends and join
-(:mod:`jobs.lifecycle`, :func:`jobs.execute.execute_chunk`). Light: the API's sweeper reads it."""
+of chunks, how many, and which of them still wait for a worker. Three kinds (:class:`ChunkKind`): a direct
+frequency response split into chunks of its frequency grid (joined by :func:`jobs.runners.join_chunks`); the
+parts an analysis job reduces, one reduction a chunk (joined by assembling the system from the kept
+reductions, :mod:`jobs.reductions`); and an analysis job's cases split over ``case_tasks`` tasks (joined by
+:func:`jobs.runners.join_case_chunks`). A job that reduces its parts side by side and splits its cases runs
+in two stages: the reductions, then the cases (:func:`stage_after`). Every kind goes through the same record
+marks, claims, resends and join (:mod:`jobs.lifecycle`, :func:`jobs.execute.execute_chunk`). Light: the API's
+sweeper reads it."""
 from __future__ import annotations
 
 import datetime as _dt
@@ -17,6 +20,7 @@ from schemas.spec import JobSpec
 class ChunkKind(str, enum.Enum):
     FRF = "frf"                        # chunk i of n of the frequency grid of a direct FRF
     REDUCTIONS = "reductions"          # the reduction of the i-th part the job reduces
+    CASES = "cases"                    # the i-th share of an analysis job's cases (:func:`cases_of_chunk`)
 
 
 @dataclass(frozen=True)
@@ -31,14 +35,38 @@ def frf_chunks_of(spec: JobSpec) -> int:
     return spec.frf.chunks if spec.frf is not None and spec.frf.method == "direct" else 1
 
 
+def case_tasks_of(spec: JobSpec) -> int:
+    """How many worker tasks the job's cases are split into (1: the cases run in one task)."""
+    return getattr(spec, "case_tasks", 1)
+
+
 def split_of(spec: JobSpec, parts: int, missing: int) -> Split:
     """The split of a job that reduces ``parts`` parts, ``missing`` of them not kept from an earlier job: a
     task per part (chunk i: the i-th of them in spec order; a kept one's task only takes it) when two or more
-    are to be reduced now (the frequency response then runs in the task that assembles), else the
-    frequency-response chunks of ``frf.chunks``."""
+    are to be reduced now (the cases then run in the task that assembles, or in the stage after,
+    :func:`stage_after`), else the case tasks of ``case_tasks``, else the frequency-response chunks of
+    ``frf.chunks``."""
     if missing >= 2:
         return Split(ChunkKind.REDUCTIONS, parts)
+    if case_tasks_of(spec) > 1:
+        return Split(ChunkKind.CASES, case_tasks_of(spec))
     return Split(ChunkKind.FRF, frf_chunks_of(spec))
+
+
+def stage_after(spec: JobSpec, kind: ChunkKind) -> Split | None:
+    """The chunks a job sends once every chunk of ``kind`` is done, or None (the last of them joins): the
+    case tasks after the reductions."""
+    if kind is ChunkKind.REDUCTIONS and case_tasks_of(spec) > 1:
+        return Split(ChunkKind.CASES, case_tasks_of(spec))
+    return None
+
+
+def cases_of_chunk(n_cases: int, chunk: int, n: int) -> range:
+    """The case indices (in spec order) that case task ``chunk`` of ``n`` analyses: consecutive shares whose
+    sizes differ by at most one, the larger ones first."""
+    size, extra = divmod(n_cases, n)
+    start = chunk * size + min(chunk, extra)
+    return range(start, start + size + (chunk < extra))
 
 
 def chunk_kind(rec: dict) -> ChunkKind:

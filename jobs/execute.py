@@ -2,9 +2,10 @@
 
 :func:`execute` takes a job (:func:`jobs.lifecycle.start`), runs it (:func:`jobs.runners.run_job`) with a
 heartbeat beside it, stores its result and records how it ended; a job split into n > 1 chunks (a direct
-frequency response with ``frf.chunks`` = n, or an analysis with two or more parts to reduce: one chunk per
-part, :mod:`jobs.chunks`) is sent as n chunk messages instead (:func:`execute_chunk`), and the last chunk to
-finish joins them. The Celery tasks of :mod:`worker.tasks` only call these two functions.
+frequency response with ``frf.chunks`` = n, an analysis with two or more parts to reduce: one chunk per
+part, or an analysis with ``case_tasks`` = n; :mod:`jobs.chunks`) is sent as n chunk messages instead
+(:func:`execute_chunk`), and the last chunk to finish joins them, or sends the chunks of the job's next stage
+(the case tasks after the reductions). The Celery tasks of :mod:`worker.tasks` only call these two functions.
 """
 from __future__ import annotations
 
@@ -26,11 +27,11 @@ from pydantic import ValidationError
 
 from freefree.errors import InputError, SolverError
 from jobs import lifecycle
-from jobs.chunks import ChunkKind, Split, chunk_kind, split_of
+from jobs.chunks import ChunkKind, Split, chunk_kind, split_of, stage_after
 from jobs.inputs import input_sha256, store_resolver
 from jobs.lifecycle import StartAction
 from jobs.reductions import KeptReductions, Reductions
-from jobs.runners import join_chunks, run_job, to_json_ready
+from jobs.runners import join_case_chunks, join_chunks, run_job, to_json_ready
 from jobs.status import JobStatus
 from jobs.store import Store
 from jobs.stored import STORING_TYPES, finish_stored, store_cb_files
@@ -210,9 +211,9 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
             max_stored_bytes: int = 0, time_limits: tuple[type[BaseException], ...] = ()) -> str:
     """Run one job; return its final (or current) status.
 
-    With a ``dispatch_chunk``, a job split into n > 1 chunks (:func:`_split`: its parts' reductions, or the
-    chunks of a direct FRF) is not run here: n chunk messages are sent (:func:`execute_chunk`), and the last
-    one to finish joins them into the result. ``time_limits``: the exceptions that mean the job passed its
+    With a ``dispatch_chunk``, a job split into n > 1 chunks (:func:`_split`: its parts' reductions, its case
+    tasks, or the chunks of a direct FRF) is not run here: n chunk messages are sent (:func:`execute_chunk`),
+    and the last one to finish joins them into the result (or sends the next stage's). ``time_limits``: the exceptions that mean the job passed its
     soft time limit."""
     started = lifecycle.start(store, job_id, runner=this_runner(), host=this_host(), max_attempts=max_attempts)
     rec = started.record
@@ -257,8 +258,9 @@ class Limits:
 
 def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Split, dispatch_chunk: DispatchChunk,
                      resend_started: bool = True, limits: Limits = Limits()) -> str:
-    """Send the chunks not done yet and leave the job running; when every chunk is done but the join was
-    lost with its worker, join here, beating (see :func:`jobs.lifecycle.mark_chunks_sent`)."""
+    """Send the chunks not done yet and leave the job running; when every chunk is done but the join (or
+    the start of the next stage) was lost with its worker, do it here, beating (see
+    :func:`jobs.lifecycle.mark_chunks_sent`)."""
     job_id, n = rec["id"], split.n
     rec = lifecycle.mark_chunks_sent(store, job_id, split, resend_started)
     if rec is None or rec["status"] != JobStatus.RUNNING.value:
@@ -266,7 +268,7 @@ def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Sp
     if len(rec["chunks"]["done"]) == n:
         stop = Heartbeat(store, job_id, limits.heartbeat_seconds)
         try:
-            return _join(store, rec, spec, n, max_frequencies=limits.max_frequencies, time_limits=limits.time_limits)
+            return _after_chunks(store, rec, spec, n, dispatch_chunk, limits)
         except JobCancelled:
             return JobStatus.CANCELLED.value
         finally:
@@ -277,15 +279,39 @@ def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Sp
     return JobStatus.RUNNING.value
 
 
+def _after_chunks(store: Store, rec: dict, spec: JobSpec, n: int, dispatch_chunk: Optional[DispatchChunk],
+                  limits: Limits) -> str:
+    """Every one of the job's ``n`` chunks is done: send the chunks of its next stage
+    (:func:`jobs.chunks.stage_after`; their partial results replace this stage's), or join. Without a
+    ``dispatch_chunk`` (a caller with no queue) the join runs the rest of the job itself."""
+    after = stage_after(spec, chunk_kind(rec)) if dispatch_chunk is not None else None
+    if after is None:
+        return _join(store, rec, spec, n, max_frequencies=limits.max_frequencies, time_limits=limits.time_limits)
+    hold("stage-ending")
+    staged = lifecycle.begin_stage(store, rec["id"], chunk_kind(rec), after)
+    if staged is None:                   # another delivery moved the job on, or it ended
+        return (store.get_job(rec["id"]) or {}).get("status", "unknown")
+    store.drop_partials(rec["id"])
+    log.info("job %s: %d %s chunks done; sending %d %s chunks", rec["id"], n, chunk_kind(rec).value, after.n,
+             after.kind.value)
+    hold("stage-recorded")
+    for i in range(after.n):
+        dispatch_chunk(rec["id"], i, after.n)
+    return JobStatus.RUNNING.value
+
+
 def _join(store: Store, rec: dict, spec: JobSpec, n: int, *, max_frequencies: int,
           time_limits: tuple[type[BaseException], ...] = ()) -> str:
     """Join the job's ``n`` done chunks into its result and record how it ended: the FRF chunks' partial
-    results concatenated (:func:`jobs.runners.join_chunks`), or the system assembled from the reductions
-    the chunks kept and analysed (the whole analysis runs here)."""
+    results concatenated (:func:`jobs.runners.join_chunks`), the case tasks' cases in spec order
+    (:func:`jobs.runners.join_case_chunks`), or the system assembled from the reductions the chunks kept and
+    analysed (the whole analysis runs here)."""
     job_id = rec["id"]
     partials = [store.get_partial(job_id, i) for i in range(n)]
     if chunk_kind(rec) is ChunkKind.FRF:
         result, error = _classified(lambda: join_chunks(partials), job_id)
+    elif chunk_kind(rec) is ChunkKind.CASES:
+        result, error = _classified(lambda: join_case_chunks(partials), job_id)
     else:
         reused = {p["key"]: p["reused"] for p in partials if p is not None}
         result, error = _classified(lambda: _run(store, rec, spec, max_frequencies, reused=reused), job_id,
@@ -296,13 +322,16 @@ def _join(store: Store, rec: dict, spec: JobSpec, n: int, *, max_frequencies: in
 
 
 def _chunk_result(store: Store, rec: dict, spec: JobSpec, chunk: int, n: int, max_frequencies: int) -> dict:
-    """What chunk ``chunk`` of ``n`` computes, as its partial result: its share of the frequency grid, or
-    its part's reduction kept in the store ({"part", "key", "reused", "seconds"})."""
+    """What chunk ``chunk`` of ``n`` computes, as its partial result: its share of the frequency grid or of
+    the cases, or its part's reduction kept in the store ({"part", "key", "reused", "seconds"})."""
     resolve, job_id = store_resolver(store, rec["owner"]), rec["id"]
-    if chunk_kind(rec) is ChunkKind.FRF:          # its parts' reductions taken where kept, and kept where made
+    kind = chunk_kind(rec)
+    if kind is not ChunkKind.REDUCTIONS:          # its parts' reductions taken where kept, and kept where made
+        share = {"frf_chunk": (chunk, n)} if kind is ChunkKind.FRF else {"case_chunk": (chunk, n)}
         return to_json_ready(run_job(spec, resolve, _progress(store, job_id, False), max_frequencies=max_frequencies,
-                                     frf_chunk=(chunk, n), shapes_sink=shapes_sink(store, job_id) if chunk == 0
-                                     else None, reduce=KeptReductions(Reductions(store), rec["owner"], job_id)))
+                                     shapes_sink=shapes_sink(store, job_id) if chunk == 0 or kind is ChunkKind.CASES
+                                     else None, reduce=KeptReductions(Reductions(store), rec["owner"], job_id),
+                                     **share))
     t0 = time.perf_counter()
     name = parts_reduced_in_job(spec)[chunk]
     key = reduction_key(spec, name, part_hashes(spec, name, input_sha256(spec, resolve)))
@@ -316,16 +345,21 @@ def _chunk_result(store: Store, rec: dict, spec: JobSpec, chunk: int, n: int, ma
 
 
 def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_seconds: float,
-                  max_frequencies: int = 10_000, time_limits: tuple[type[BaseException], ...] = ()) -> str:
+                  max_frequencies: int = 10_000, time_limits: tuple[type[BaseException], ...] = (),
+                  dispatch_chunk: Optional[DispatchChunk] = None) -> str:
     """Run chunk ``chunk`` of ``n`` of a chunked job (:func:`_chunk_result`); the last chunk to finish joins
-    them (:func:`_join`) and stores the job's result. A redelivered chunk whose worker died on this host runs
-    again at once (a reduction it kept before it died is taken, not made again)."""
+    them (:func:`_join`) and stores the job's result, or sends the chunks of the job's next stage
+    (:func:`_after_chunks`). A redelivered chunk whose worker died on this host runs again at once (a
+    reduction it kept before it died is taken, not made again). The chunk is one of the job's current stage:
+    ``n`` is taken from the record (a message sent for an earlier stage runs the chunk of the same number now,
+    or none)."""
     claim = store.claim_chunk(job_id, chunk, this_runner(), this_host())
     rec = claim.record
     if not claim.run:
         # done, started by a runner that may still be alive (a copy sent again while the first waited),
-        # or the job is no longer running
+        # not a chunk of the job's current stage, or the job is no longer running
         return "unknown" if rec is None else rec["status"]
+    n = int(rec["chunks"]["of"])
     if claim.retaken:
         log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
     stop = Heartbeat(store, job_id, heartbeat_seconds)
@@ -345,7 +379,8 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
                 store.drop_partials(job_id)
             return done.record["status"]
         hold("chunks-done")
-        return _join(store, done.record, spec, n, max_frequencies=max_frequencies, time_limits=time_limits)
+        return _after_chunks(store, done.record, spec, n, dispatch_chunk,
+                             Limits(heartbeat_seconds, max_frequencies, time_limits))
     except JobCancelled:
         store.drop_partials(job_id)
         return JobStatus.CANCELLED.value
@@ -358,7 +393,9 @@ def hold(point: str) -> None:
     it holds at ``point`` (with its pid) and waits there, so that a test can kill it inside the window
     (after a chunk is claimed, its runner recorded and its heartbeat started, before its work:
     "chunk-claimed"; after a reduction is kept and before its chunk is marked done: "reduction-kept"; after
-    every chunk is done and before the join's result is written: "chunks-done"). Unset, it does nothing."""
+    every chunk is done and before the join's result is written or the next stage recorded: "chunks-done";
+    there, in a job with a next stage only: "stage-ending"; after the next stage is recorded and before its
+    chunk messages are sent: "stage-recorded"). Unset, it does nothing."""
     where, _, seconds = os.environ.get("FREEFREE_HOLD_AT", "").partition(":")
     if where == point:
         log.warning("holding at %s (pid %d) for %s s", point, os.getpid(), seconds)

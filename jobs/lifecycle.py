@@ -20,7 +20,7 @@ import logging
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
-from jobs.chunks import Split, chunk_kind, chunks_overdue, chunks_waiting
+from jobs.chunks import ChunkKind, Split, chunk_kind, chunks_overdue, chunks_waiting
 from jobs.clock import now, parse_time
 from jobs.outbox import Enqueue, send
 from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
@@ -214,6 +214,24 @@ def mark_chunks_sent(store: Store, job_id: str, split: Split, resend_started: bo
             "joining": False, "heartbeat_at": now(), "progress": chunk_progress(len(done), n, kind)},
             expect=(("chunks", rec.get("chunks")),)))
     return _decide_and_apply(store, job_id, decide).record
+
+
+def begin_stage(store: Store, job_id: str, after: ChunkKind, split: Split) -> Optional[dict]:
+    """Record that a running job whose chunks of kind ``after`` are all done goes on to the ``split.n``
+    chunks of its next stage (none of them started; their messages are sent next); the record, or None when
+    the job is not in that state (another delivery moved it on, or it ended)."""
+    def decide(rec: dict) -> Optional[Decision]:
+        chunks = rec.get("chunks") or {}
+        if chunk_kind(rec) is not after or len(set(chunks.get("done", []))) != int(chunks.get("of", -1)):
+            return None
+        kind = split.kind.value
+        return Decision(Change((RUNNING,), {
+            "chunks": {"of": split.n, "done": [], "started": [], "dispatched_at": now(), "kind": kind},
+            "joining": False, "heartbeat_at": now(), "progress": chunk_progress(0, split.n, kind)},
+            expect=(("chunks", rec.get("chunks")),)))
+
+    done = _decide_and_apply(store, job_id, decide)
+    return done.record if done.applied else None
 
 
 def redispatch_chunks(store: Store, job_id: str, *, wait_limit: float, enqueue: Enqueue) -> bool:

@@ -27,6 +27,7 @@ from freefree.modelcheck import check_cb
 from freefree.shapes import encode as encode_shapes
 from freefree.shapes import mode_shapes
 from freefree.substructures import FLUID_BLOCK, STRUCTURE_BLOCK, reduced_cb, reduced_erd_form
+from jobs.chunks import cases_of_chunk
 from jobs.inputs import Resolver, load_input, load_inputs
 from jobs.stored import cb_files
 from jobs.translate import (ReduceFn, case_specs, eigen_settings, erd_settings, fresh_reduction, frf_settings,
@@ -54,15 +55,17 @@ def _versions() -> dict[str, Optional[str]]:
 def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = None,
             max_frequencies: int = DEFAULT_MAX_FREQUENCIES, frf_chunk: Optional[tuple[int, int]] = None,
             output_dir: Optional[Path] = None, shapes_sink: Optional[ShapesSink] = None,
-            reduce: ReduceFn = fresh_reduction) -> dict:
+            reduce: ReduceFn = fresh_reduction, case_chunk: Optional[tuple[int, int]] = None) -> dict:
     """Run the spec; the result JSON. An analysis job: every case (modes, control, frequency response;
     with ``eigen.shapes`` and a ``shapes_sink``, the mode shapes at every grid, :func:`case_shapes`);
     a reduce job (:func:`run_reduction`): the CB model's matrices written to ``output_dir``; a liquid job
     (:func:`run_liquid`): the liquid's matrices written there.
 
     ``frf_chunk`` = (i, n): compute the frequency response on chunk i of n of the grid only (a partial result,
-    joined with the others by :func:`join_chunks`). ``reduce``: how each part reduced in the job gets its
-    reduction (:data:`jobs.translate.ReduceFn`; by default it is reduced now)."""
+    joined with the others by :func:`join_chunks`). ``case_chunk`` = (i, n): analyse share i of n of the cases
+    only (:func:`jobs.chunks.cases_of_chunk`; a partial result, joined by :func:`join_case_chunks`).
+    ``reduce``: how each part reduced in the job gets its reduction (:data:`jobs.translate.ReduceFn`; by
+    default it is reduced now)."""
     t0 = time.perf_counter()
     report = progress or (lambda stage, fraction: None)
     if spec.type == "reduce":
@@ -76,17 +79,20 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
     report("ERD transformation", 0.1)
     erd_model = analysis.prepare(model, erd_settings(spec))
     eigen = eigen_settings(spec, left_vectors=response is not None and response.method == "modal")
-    cases = case_specs(spec)
+    cases = list(enumerate(case_specs(spec)))
+    if case_chunk is not None:
+        cases = [cases[j] for j in cases_of_chunk(len(cases), *case_chunk)]
+    partial = frf_chunk or case_chunk
     results = []
-    for i, case in enumerate(cases):
-        report(f"case {case.name}: control and eigen solve", 0.1 + 0.85 * i / len(cases))
+    for done, (i, case) in enumerate(cases):
+        report(f"case {case.name}: control and eigen solve", 0.1 + 0.85 * done / len(cases))
         res = analysis.analyse_case(erd_model, case, eigen)
         if spec.eigen.shapes is not None and shapes_sink is not None:
             blob, summary = case_shapes(erd_model, res, spec.eigen.shapes.modes, spec.eigen.shapes.max_grids,
                                         loaded.drawing)
             res.report["shapes"] = {**summary, **shapes_sink(i, case.name, blob)}
         if response is not None:
-            report(f"case {case.name}: frequency response", 0.1 + 0.85 * (i + 0.5) / len(cases))
+            report(f"case {case.name}: frequency response", 0.1 + 0.85 * (done + 0.5) / len(cases))
             res.report["frf"] = analysis.analyse_frf(erd_model, res, response)
         results.append(res.report)
     report("done", 1.0)
@@ -99,8 +105,8 @@ def run_job(spec: JobSpec, resolve: Resolver, progress: Optional[Progress] = Non
         **({"substructures": summaries} if summaries is not None else {}),
         "cases": results,
         **({"comparison": frf.comparison([(c["name"], c["frf"]["outputs"]) for c in results])}
-           if response is not None and frf_chunk is None else {}),
-        **({"partial": {"chunk": frf_chunk[0], "of": frf_chunk[1]}} if frf_chunk is not None else {}),
+           if response is not None and partial is None else {}),
+        **({"partial": {"chunk": partial[0], "of": partial[1]}} if partial is not None else {}),
         "provenance": _provenance(spec, inputs, t0),
     }
 
@@ -253,14 +259,37 @@ def _array_ready(a: np.ndarray):
     return to_json_ready(a.tolist())
 
 
+def _in_order(partials: list[dict]) -> list[dict]:
+    """The partial results of chunks 0..n-1 sorted by chunk (a missing or doubled chunk is an error)."""
+    parts = sorted(partials, key=lambda r: r["partial"]["chunk"])
+    n = parts[0]["partial"]["of"]
+    if [p["partial"]["chunk"] for p in parts] != list(range(n)):
+        raise ValueError(f"expected the partial results of chunks 0..{n - 1}, got "
+                         f"{[p['partial']['chunk'] for p in parts]}")
+    return parts
+
+
+def join_case_chunks(partials: list[dict]) -> dict:
+    """One result from the partial results of an analysis job's case tasks (any order): the cases in spec
+    order, the comparison block recomputed over all of them. Each task assembles the same system and runs
+    the same ERD transformation, and every case is analysed on its own, so the joined result equals a
+    single-task run."""
+    parts = _in_order(partials)
+    joined = {k: v for k, v in parts[0].items() if k != "partial"}
+    joined["cases"] = [c for p in parts for c in p["cases"]]
+    if all("frf" in c for c in joined["cases"]):
+        joined["comparison"] = frf.comparison([(c["name"], c["frf"]["outputs"]) for c in joined["cases"]])
+    joined["provenance"] = dict(parts[0]["provenance"], wall_seconds=max(p["provenance"]["wall_seconds"] for p in parts),
+                                case_tasks=len(parts))
+    return joined
+
+
 def join_chunks(partials: list[dict]) -> dict:
     """One result from the partial results of the chunks of a direct FRF (any order): the frequency axis
     and every curve concatenated, peaks and the comparison block recomputed. Each frequency is solved on
     its own, so the joined result equals a single-task run."""
-    parts = sorted(partials, key=lambda r: r["partial"]["chunk"])
-    n = parts[0]["partial"]["of"]
-    if [p["partial"]["chunk"] for p in parts] != list(range(n)):
-        raise ValueError(f"join_chunks: expected chunks 0..{n - 1}, got {[p['partial']['chunk'] for p in parts]}")
+    parts = _in_order(partials)
+    n = len(parts)
     joined = {k: v for k, v in parts[0].items() if k != "partial"}
     cases = []
     for ci, case in enumerate(parts[0]["cases"]):

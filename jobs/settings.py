@@ -54,7 +54,7 @@ class Settings(BaseSettings):
     heartbeat_seconds: float = Field(10.0, gt=0)
     stale_after_seconds: float = Field(120.0, gt=0, description="a running job whose heartbeat is older "
                                        "than this has lost its worker")
-    chunk_wait_seconds: float = Field(1800.0, gt=0, description="a job whose FRF chunks have not all started "
+    chunk_wait_seconds: float = Field(1800.0, gt=0, description="a job whose chunks have not all started "
                                       "this long after they were sent has them sent again (a lost message); "
                                       "a chunk already done is not run twice")
     resend_after_seconds: float = Field(600.0, gt=0, description="a queued job whose message was sent this "

@@ -155,7 +155,8 @@ class ChunkDone:
     last: bool
 
 
-CHUNK_STAGES = {"frf": "frequency response: {done} of {n} chunks", "reductions": "reductions: {done} of {n} parts"}
+CHUNK_STAGES = {"frf": "frequency response: {done} of {n} chunks", "reductions": "reductions: {done} of {n} parts",
+                "cases": "cases: {done} of {n} tasks"}
 
 
 def chunk_progress(done: int, n: int, kind: str = "frf") -> dict:
@@ -432,10 +433,12 @@ class Store(MatrixRecords, ResultFiles):
     def claim_chunk(self, jid: str, chunk: int, runner: str, host: str) -> Claim:
         """A delivered chunk message takes chunk ``chunk`` of a running chunked job: a first start, or a
         redelivery whose earlier runner died on this host (run again at once); a chunk done, or started by
-        a runner that may be alive, is not run twice."""
+        a runner that may be alive, is not run twice. A chunk the job's chunks (of its current stage) do not
+        hold is not run (a message of a stage that has ended)."""
         with self.db.writing() as conn:
             rec = self._read(conn, jid, lock=True)
-            if rec is None or rec["status"] != JobStatus.RUNNING.value or not rec.get("chunks"):
+            if rec is None or rec["status"] != JobStatus.RUNNING.value or not rec.get("chunks") \
+                    or not 0 <= chunk < int(rec["chunks"]["of"]):
                 return Claim(False, rec)
             row = conn.execute(select(t.chunks).where(t.chunks.c.job_id == jid, t.chunks.c.chunk == chunk)).first()
             retaken = row is not None and row.state == "started" and runner_dead(row.runner, host)

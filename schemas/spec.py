@@ -230,6 +230,10 @@ class AnalysisJob(_Job):
     eigen: EigenSpec = Field(default_factory=EigenSpec)
     cases: Optional[list[CaseSpec]] = Field(None, min_length=1, max_length=100)
     frf: Optional[FrfSpec] = Field(None, description="frequency response of every case")
+    case_tasks: int = Field(1, ge=1, le=100, description="on the service: split the cases over this many worker "
+                            "tasks, each assembling the system and analysing its share in spec order (after the "
+                            "parts' reductions where those run side by side), joined into one result; 1: every "
+                            "case in one task")
     liquid: ClassVar[None] = None
     refused = ("liquid",)
     refusal = "'liquid' belongs to a liquid job (type: liquid)"
@@ -284,6 +288,18 @@ class AnalysisJob(_Job):
     def _unique_case_names(self):
         if self.cases:
             _unique([c.name for c in self.cases], "case")
+        return self
+
+    @model_validator(mode="after")
+    def _case_tasks(self):
+        if self.case_tasks == 1:
+            return self
+        n = len(self.cases or ())
+        if self.case_tasks > max(n, 1):
+            raise ValueError(f"case_tasks = {self.case_tasks} is more than the job's {n or 1} case"
+                             f"{'s' if n > 1 else ''}; give at most one task per case")
+        if self.frf is not None and self.frf.chunks > 1:
+            raise ValueError("case_tasks and frf.chunks both split the job over worker tasks; give one of them")
         return self
 
     def references(self) -> dict[str, MatrixRef]:

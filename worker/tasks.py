@@ -1,6 +1,7 @@
-"""The two Celery tasks: one job id (or one chunk of a chunked job: a share of its frequency response, or
-one of its parts' reductions) in, the record and the result in the store out. All of the work is :mod:`jobs.execute`'s; a task only reads its settings, maps
-Celery's soft time limit and sends the chunk messages of a chunked job. The numerics are imported when a
+"""The two Celery tasks: one job id (or one chunk of a chunked job: a share of its frequency response or of
+its cases, or one of its parts' reductions) in, the record and the result in the store out. All of the work
+is :mod:`jobs.execute`'s; a task only reads its settings, maps Celery's soft time limit and sends the chunk
+messages of a chunked job (from the job's task, and from the chunk that ends a stage). The numerics are imported when a
 task first runs, not with this module: the API imports it (through :mod:`worker.celery_app`) only to send
 messages, and stays small."""
 from __future__ import annotations
@@ -18,6 +19,13 @@ TASK_NAME = "freefree.run_job"
 CHUNK_TASK_NAME = "freefree.run_frf_chunk"     # both kinds of chunk (the name is older than the second kind)
 
 
+def _chunk_sender(app: Celery, queue: str):
+    """The ``dispatch_chunk`` of :mod:`jobs.execute`: (job id, chunk, of n) -> one chunk message on ``queue``."""
+    def dispatch(jid: str, i: int, n: int) -> None:
+        app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], queue=queue)
+    return dispatch
+
+
 def register(app: Celery):
     """Register the tasks on ``app`` (once); the job task."""
     if TASK_NAME in app.tasks:
@@ -29,12 +37,9 @@ def register(app: Celery):
         from jobs.webhooks import deliver_quietly
         s = self.app.freefree_settings
         t0 = time.perf_counter()
-
-        def dispatch(jid: str, i: int, n: int) -> None:
-            self.app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], queue=s.queue)
         store = s.store()
         status = execute(store, job_id, max_attempts=s.max_attempts, heartbeat_seconds=s.heartbeat_seconds,
-                         max_frequencies=s.max_frequencies, dispatch_chunk=dispatch,
+                         max_frequencies=s.max_frequencies, dispatch_chunk=_chunk_sender(self.app, s.queue),
                          max_stored_bytes=s.max_stored_bytes, time_limits=(SoftTimeLimitExceeded,))
         log.info("job %s: %s in %.2f s", job_id, status, time.perf_counter() - t0)
         if status in TERMINAL:
@@ -49,7 +54,8 @@ def register(app: Celery):
         t0 = time.perf_counter()
         store = s.store()
         status = execute_chunk(store, job_id, chunk, n, heartbeat_seconds=s.heartbeat_seconds,
-                               max_frequencies=s.max_frequencies, time_limits=(SoftTimeLimitExceeded,))
+                               max_frequencies=s.max_frequencies, time_limits=(SoftTimeLimitExceeded,),
+                               dispatch_chunk=_chunk_sender(self.app, s.queue))
         log.info("job %s chunk %d/%d: %s in %.2f s", job_id, chunk + 1, n, status, time.perf_counter() - t0)
         if status in TERMINAL:
             deliver_quietly(store, s, job_id)     # the join ended the job

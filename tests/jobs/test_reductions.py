@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cli.examples import write_launcher_job
 from freefree_client import _slot
 from jobs import retention
 from jobs import tables as t
@@ -24,17 +23,6 @@ from jobs.store import Store
 from schemas.spec import parse_spec
 
 pytestmark = pytest.mark.timeout(300)
-
-
-@pytest.fixture(scope="module")
-def launcher(tmp_path_factory) -> Path:
-    """The launcher example with both parts reduced in the job (launcher_reduced.json), a coarse FRF."""
-    folder = tmp_path_factory.mktemp("launcher")
-    path = write_launcher_job(folder)["reduced"]
-    spec = json.loads(path.read_text())
-    spec["frf"]["frequencies"]["count"] = 40
-    path.write_text(json.dumps(spec))
-    return path
 
 
 def stored_spec(st: Store, owner: str, spec_path: Path, work: Path) -> dict:
@@ -53,14 +41,18 @@ def stored_spec(st: Store, owner: str, spec_path: Path, work: Path) -> dict:
 
 
 def run(st: Store, owner: str, spec: dict, *, parallel: bool) -> tuple[dict, dict]:
-    """Submit and run a job in process: with ``parallel`` its chunk messages are run one after another as
-    the worker's chunk task would (in the order sent), else it runs as one task. (result, record)."""
+    """Submit and run a job in process: with ``parallel`` its chunk messages (and those a chunk sends for
+    the job's next stage) are run one after another as the worker's chunk task would (in the order sent),
+    else it runs as one task. (result, record)."""
     jid = st.create_job(owner, spec)["id"]
     sent: list[tuple[int, int]] = []
-    status = execute(st, jid, max_attempts=3, heartbeat_seconds=5,
-                     dispatch_chunk=(lambda j, i, n: sent.append((i, n))) if parallel else None)
-    for i, n in sent:
-        status = execute_chunk(st, jid, i, n, heartbeat_seconds=5)
+
+    def send(job_id: str, i: int, n: int) -> None:
+        sent.append((i, n))
+    status = execute(st, jid, max_attempts=3, heartbeat_seconds=5, dispatch_chunk=send if parallel else None)
+    while sent:
+        i, n = sent.pop(0)
+        status = execute_chunk(st, jid, i, n, heartbeat_seconds=5, dispatch_chunk=send)
     rec = st.get_job(jid)
     assert status == "succeeded" and rec["status"] == "succeeded", rec
     return st.get_result(jid), rec

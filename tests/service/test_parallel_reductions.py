@@ -29,15 +29,19 @@ pytestmark = [pytest.mark.service, pytest.mark.slow, pytest.mark.timeout(300)]
 PARTS = ("vehicle", "payload")
 
 
-@pytest.fixture(scope="module")
-def launcher(tmp_path_factory) -> tuple[Path, dict]:
-    """launcher_reduced.json with a coarse FRF, and its one-task result (``freefree run``'s code path)."""
-    folder = tmp_path_factory.mktemp("launcher")
+def coarse_launcher(folder: Path, **settings) -> tuple[Path, dict]:
+    """launcher_reduced.json with a coarse FRF (and the spec's top-level ``settings``), and its one-task
+    result (``freefree run``'s code path)."""
     path = write_launcher_job(folder)["reduced"]
     spec = json.loads(path.read_text())
     spec["frf"]["frequencies"]["count"] = 40
-    path.write_text(json.dumps(spec))
+    path.write_text(json.dumps({**spec, **settings}))
     return path, local_result(path)
+
+
+@pytest.fixture(scope="module")
+def launcher(tmp_path_factory) -> tuple[Path, dict]:
+    return coarse_launcher(tmp_path_factory.mktemp("launcher"))
 
 
 def _start(tmp_path: Path, database_url, concurrency: int = 2, **env):

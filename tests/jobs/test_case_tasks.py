@@ -1,0 +1,107 @@
+"""An analysis job's cases split over worker tasks (``case_tasks``; the cases kind of chunks), in process
+on both backends: the shares cover the cases in order, the split run equals the one-task run after the
+parts' reductions (two stages) and without them (one stage), every case's mode shapes are stored, a message
+of a stage that has ended runs nothing, and the spec refuses a split it cannot make."""
+from __future__ import annotations
+
+import copy
+from urllib.parse import quote
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from freefree.shapes import decode
+from jobs.chunks import cases_of_chunk
+from jobs.execute import execute_chunk
+from schemas.spec import parse_spec
+from tests.jobs.test_reductions import run, same, stored_spec
+
+pytestmark = pytest.mark.timeout(300)
+PARTS = ("vehicle", "payload")
+
+
+@pytest.mark.parametrize("n_cases,n", [(1, 1), (4, 2), (4, 4), (5, 2), (7, 3), (100, 7)])
+def test_the_shares_cover_every_case_once_in_order(n_cases, n):
+    shares = [list(cases_of_chunk(n_cases, i, n)) for i in range(n)]
+    assert [j for share in shares for j in share] == list(range(n_cases))
+    assert max(map(len, shares)) - min(map(len, shares)) <= 1 and all(shares)
+
+
+def test_case_tasks_after_side_by_side_reductions_equal_one_task(store_factory, launcher, tmp_path):
+    """Two stages: the parts reduced side by side, then the four cases in two tasks; the result (cases in spec
+    order, the comparison block over all four) equals the one-task run, and a second job (nothing left to
+    reduce) runs its cases in two tasks and reuses both reductions."""
+    st = store_factory()
+    spec = stored_spec(st, "alice", launcher, tmp_path)
+    one, _ = run(st, "bob", stored_spec(st, "bob", launcher, tmp_path), parallel=False)
+    spec["case_tasks"] = 2
+    split, rec = run(st, "alice", spec, parallel=True)
+    assert rec["chunks"]["kind"] == "cases" and rec["chunks"]["of"] == 2, rec["chunks"]
+    assert [c["name"] for c in split["cases"]] == [c["name"] for c in one["cases"]]
+    assert [split["substructures"][p]["reused"] for p in PARTS] == [False, False]
+    assert split["provenance"]["case_tasks"] == 2
+    same(split, one)
+    again, rec = run(st, "alice", spec, parallel=True)
+    assert rec["chunks"]["kind"] == "cases" and rec["chunks"]["of"] == 2, rec["chunks"]
+    assert [again["substructures"][p]["reused"] for p in PARTS] == [True, True]
+    same(again, one)
+
+
+def test_case_tasks_of_one_case_each_store_every_cases_shapes(store_factory, launcher, tmp_path):
+    """One stage, one case a task, with mode shapes: each task stores its case's download under the case's
+    place in the spec."""
+    st = store_factory()
+    spec = stored_spec(st, "alice", launcher, tmp_path)
+    spec["eigen"] = {**spec["eigen"], "shapes": {"modes": 5}}
+    one, one_rec = run(st, "alice", copy.deepcopy(spec), parallel=False)      # keeps both reductions
+    spec["case_tasks"] = 4
+    split, rec = run(st, "alice", spec, parallel=True)
+    assert rec["chunks"] == {**rec["chunks"], "kind": "cases", "of": 4, "done": [0, 1, 2, 3]}
+    for i, (case, ref) in enumerate(zip(split["cases"], one["cases"])):
+        assert case["shapes"].pop("download").endswith(f"case={quote(case['name'])}")
+        ref["shapes"].pop("download")
+        header, values = decode(st.shapes_path(rec["id"], i).read_bytes())
+        ref_header, ref_values = decode(st.shapes_path(one_rec["id"], i).read_bytes())
+        assert header["case"] == case["name"] and values.shape[0] == 5
+        assert header == ref_header and np.array_equal(values, ref_values, equal_nan=True)
+    same(split, one)
+
+
+def test_a_message_of_an_ended_stage_runs_nothing(store_factory, launcher, tmp_path):
+    """Once the reductions are done and the job's two case tasks recorded, a late copy of a reduction
+    message for a chunk the case stage does not hold is not claimed and leaves the record as it is."""
+    st = store_factory()
+    spec = stored_spec(st, "alice", launcher, tmp_path)
+    spec["substructures"].append({**copy.deepcopy(spec["substructures"][1]), "name": "payload2"})
+    for case in spec["cases"]:
+        case.pop("substructures", None)
+    spec["case_tasks"] = 2
+    from jobs.execute import execute
+    jid = st.create_job("alice", spec)["id"]
+    sent: list[tuple[int, int]] = []
+    assert execute(st, jid, max_attempts=3, heartbeat_seconds=5,
+                   dispatch_chunk=lambda j, i, n: sent.append((i, n))) == "running"
+    assert sent == [(0, 3), (1, 3), (2, 3)], sent
+    for i, n in list(sent):
+        execute_chunk(st, jid, i, n, heartbeat_seconds=5, dispatch_chunk=lambda j, i, n: sent.append((i, n)))
+    assert sent[3:] == [(0, 2), (1, 2)]
+    before = st.get_job(jid)
+    assert before["chunks"]["kind"] == "cases" and before["chunks"]["started"] == []
+    assert execute_chunk(st, jid, 2, 3, heartbeat_seconds=5) == "running"
+    assert st.get_job(jid)["chunks"] == before["chunks"]
+
+
+def test_the_spec_refuses_a_split_it_cannot_make(launcher):
+    import json
+    spec = json.loads(launcher.read_text())
+    assert parse_spec(spec).case_tasks == 1
+    with pytest.raises(ValidationError, match=r"case_tasks = 5 is more than the job's 4 cases"):
+        parse_spec({**spec, "case_tasks": 5})
+    direct = {**spec, "case_tasks": 2, "frf": {**spec["frf"], "method": "direct", "chunks": 2,
+                                               "damping": {"structural": 0.02}}}
+    with pytest.raises(ValidationError, match="case_tasks and frf.chunks both split"):
+        parse_spec(direct)
+    no_cases = {k: v for k, v in spec.items() if k != "cases"}
+    with pytest.raises(ValidationError, match="more than the job's 1 case;"):
+        parse_spec({**no_cases, "case_tasks": 2})
