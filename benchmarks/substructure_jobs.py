@@ -3,7 +3,7 @@ second job that reuses every reduction. Prints a markdown table.
 
     python -m benchmarks.substructure_jobs [--example launcher|shell_campaign|shell_launcher]
                                            [--redis redis://127.0.0.1:6379/7]
-                                           [--mesh N] [--repeat 3] [--threads N]
+                                           [--mesh N] [--repeat 3] [--threads N] [--case-tasks 1 4]
 
 ``--example launcher`` (the default): ``launcher_reduced.json`` of ``freefree example launcher`` (both parts, the
 vehicle and the payload, reduced in the job: two chunk tasks, then the assembling task runs the analysis: 4 cases,
@@ -18,8 +18,10 @@ Redis broker: for each row a queue with its ``freefree serve`` and its workers (
 (``--threads``: the BLAS threads of each worker pool process, ``FREEFREE_WORKER_THREADS``, default 1 as the
 worker's). Every measured pair of jobs runs under a principal of its own, so nothing is kept for its first job,
 and its second job (the same spec again) finds what the first kept. A job's time is its record's created_at to
-finished_at (queueing, the chunk messages, the join, the result written). Baseline: 1 worker, measured in the same
-run. Also measured in this process (on the workers' threads): each part's reduction and the analysis alone, where
+finished_at (queueing, the chunk messages, the join, the result written). ``--case-tasks``: the spec's
+``case_tasks`` of each row (the cases split over that many tasks after the reductions; every value runs on 1
+and 2 workers). Baseline: 1 worker with the first ``--case-tasks`` value (default: the spec's own), measured in
+the same run. Also measured in this process (on the workers' threads): each part's reduction and the analysis alone, where
 the time goes; and the load average when the jobs started (another process's load slows every row).
 """
 from __future__ import annotations
@@ -54,7 +56,7 @@ EXAMPLES = {"launcher": (lambda folder, mesh: write_launcher_job(folder, fluid_m
                                "shell_campaign_prestress.json"),
             "shell_launcher": (lambda folder, mesh: write_shell_launcher_job(folder, fluid_mesh=mesh)["prestress"], 2,
                                "shell_launcher_prestress.json")}
-SECOND = "second job (reuses every part)"
+FIRST, SECOND = "first job", "second job (reuses every part)"
 
 
 def _seconds(rec: dict) -> float:
@@ -79,6 +81,18 @@ def curves(result: dict) -> np.ndarray:
         out.append([m["frequency_hz"] for m in c["modes"]])
         out += [o["magnitude"] for o in c["frf"]["outputs"]]
     return np.concatenate([np.asarray(v, dtype=float) for v in out])
+
+
+def with_case_tasks(spec_path: Path, values: list[int] | None) -> dict[int, Path]:
+    """case_tasks -> a spec beside ``spec_path`` with that setting (None: the spec as written)."""
+    spec = json.loads(spec_path.read_text())
+    if values is None:
+        return {spec.get("case_tasks", 1): spec_path}
+    out = {}
+    for n in dict.fromkeys(values):
+        out[n] = spec_path.with_name(f"{spec_path.stem}.case_tasks{n}.json")
+        out[n].write_text(json.dumps({**spec, "case_tasks": n}))
+    return out
 
 
 def parts_reduced(spec_path: Path) -> list[str]:
@@ -130,18 +144,21 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3, help="jobs per row (the median is printed)")
     ap.add_argument("--threads", type=int, default=1, help="BLAS threads of each worker pool process "
                     "(FREEFREE_WORKER_THREADS; default %(default)s)")
+    ap.add_argument("--case-tasks", type=int, nargs="+", default=None, help="the spec's case_tasks, one set of "
+                    "rows each (default: the spec's own)")
     args = ap.parse_args()
     write, default_mesh, label = EXAMPLES[args.example]
     mesh = args.mesh or default_mesh
     root = Path(tempfile.mkdtemp(prefix="freefree-subjobs-"))
     spec_path = write(root / args.example, mesh)
     parts = parts_reduced(spec_path)
-    principals = [f"p{i}" for i in range(2 * args.repeat + 4)]
+    specs = with_case_tasks(spec_path, args.case_tasks)
+    principals = [f"p{i}" for i in range(2 * args.repeat * len(specs) + 4)]
     base_env = {**{k: v for k, v in os.environ.items() if not k.startswith("FREEFREE_")},
                 "PYTHONPATH": str(REPO), "FREEFREE_BROKER_URL": args.redis,
                 "FREEFREE_API_KEYS": ",".join(f"{p}:key-{p}" for p in principals)}
-    rows: dict[tuple[int, str], list[float]] = {}
-    results: dict[int, dict] = {}
+    rows: dict[tuple[int, int, str], list[float]] = {}
+    results: dict[tuple[int, int, str], dict] = {}
     groups: list[tuple[int, str]] = []              # (workers, the API that feeds them)
     started: list[Procs] = []
     load: list[float] = []
@@ -167,41 +184,47 @@ def main() -> int:
             groups.append((workers, url))
         keys = iter(f"key-{p}" for p in principals)
         for _ in range(args.repeat):
-            for workers, url in groups:
-                key = next(keys)
-                load.append(os.getloadavg()[0])
-                rec, first = submit_and_wait(url, spec_path, key)
-                assert not any(first["substructures"][p]["reused"] for p in parts)
-                rows.setdefault((workers, "first job"), []).append(_seconds(rec))
-                rec, again = submit_and_wait(url, spec_path, key)
-                assert all(again["substructures"][p]["reused"] for p in parts)
-                rows.setdefault((workers, SECOND), []).append(_seconds(rec))
-                results.setdefault(workers, first)
-                results.setdefault(-workers, again)
+            for tasks, path in specs.items():
+                for workers, url in groups:
+                    key = next(keys)
+                    load.append(os.getloadavg()[0])
+                    rec, first = submit_and_wait(url, path, key)
+                    assert not any(first["substructures"][p]["reused"] for p in parts)
+                    rows.setdefault((workers, tasks, FIRST), []).append(_seconds(rec))
+                    rec, again = submit_and_wait(url, path, key)
+                    assert all(again["substructures"][p]["reused"] for p in parts)
+                    rows.setdefault((workers, tasks, SECOND), []).append(_seconds(rec))
+                    results.setdefault((workers, tasks, FIRST), first)
+                    results.setdefault((workers, tasks, SECOND), again)
     finally:
         for procs in started:
             procs.stop_all()
         drop_queue_keys(args.redis, queues)
     local = in_process(spec_path, args.threads)
-    base = statistics.median(rows[(1, "first job")])
+    first_tasks = next(iter(specs))
+    base = statistics.median(rows[(1, first_tasks, FIRST)])
     print(f"{label} (fluid mesh {mesh}; {len(parts)} parts reduced in the job: {', '.join(parts)}), median of "
           f"{args.repeat} jobs per row, the rows' jobs alternating, {args.threads} BLAS thread(s) per worker pool "
           f"process; load average at the jobs' start {min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores\n")
-    print("| workers | job | seconds | vs 1 worker, first job |")
-    print("|---|---|---|---|")
-    for (workers, what), secs in sorted(rows.items()):
+    print(f"| workers | case_tasks | job | seconds | vs 1 worker, case_tasks {first_tasks}, first job | "
+          "vs the same case_tasks on 1 worker |")
+    print("|---|---|---|---|---|---|")
+    for (workers, tasks, what), secs in sorted(rows.items()):
         med = statistics.median(secs)
-        print(f"| {workers} | {what} | {med:.2f} | {med / base:.2f}x |")
-    for workers in (1, 2):
-        ratio = statistics.median(rows[(workers, SECOND)]) / statistics.median(
-            rows[(workers, "first job")])
-        print(f"\nsecond job / first job, {workers} worker{'s' if workers > 1 else ''}: {ratio:.2f}x", end="")
+        same_tasks = statistics.median(rows[(1, tasks, what)])
+        print(f"| {workers} | {tasks} | {what} | {med:.2f} | {med / base:.2f}x | {med / same_tasks:.2f}x |")
+    for tasks in specs:
+        for workers in (1, 2):
+            ratio = statistics.median(rows[(workers, tasks, SECOND)]) / statistics.median(
+                rows[(workers, tasks, FIRST)])
+            print(f"\ncase_tasks {tasks}, second job / first job, {workers} worker{'s' if workers > 1 else ''}: "
+                  f"{ratio:.2f}x", end="")
     print()
-    ref = curves(results[1])
-    for k, res in results.items():
+    ref = curves(results[(1, first_tasks, FIRST)])
+    for (workers, tasks, what), res in results.items():
         d = np.abs(curves(res) - ref).max() / np.abs(ref).max()
-        print(f"result ({abs(k)} worker{'s' if abs(k) > 1 else ''}, {'second' if k < 0 else 'first'} job) vs 1 "
-              f"worker first job: largest relative difference {d:.1e}")
+        print(f"result ({workers} worker{'s' if workers > 1 else ''}, case_tasks {tasks}, {what}) vs 1 worker, "
+              f"case_tasks {first_tasks}, first job: largest relative difference {d:.1e}")
     print("\nin this process: " + ", ".join(f"{k} {v:.2f} s" for k, v in local.items()))
     shutil.rmtree(root, ignore_errors=True)
     return 0

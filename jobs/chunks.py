@@ -43,10 +43,10 @@ def case_tasks_of(spec: JobSpec) -> int:
 def split_of(spec: JobSpec, parts: int, missing: int) -> Split:
     """The split of a job that reduces ``parts`` parts, ``missing`` of them not kept from an earlier job: a
     task per part (chunk i: the i-th of them in spec order; a kept one's task only takes it) when two or more
-    are to be reduced now (the cases then run in the task that assembles, or in the stage after,
-    :func:`stage_after`), else the case tasks of ``case_tasks``, else the frequency-response chunks of
-    ``frf.chunks``."""
-    if missing >= 2:
+    are to be reduced now, or one and the cases are split (so that the case tasks do not each reduce it); the
+    cases then run in the task that assembles, or in the stage after (:func:`stage_after`). Else the case
+    tasks of ``case_tasks``, else the frequency-response chunks of ``frf.chunks``."""
+    if missing >= 2 or (missing == 1 and case_tasks_of(spec) > 1):
         return Split(ChunkKind.REDUCTIONS, parts)
     if case_tasks_of(spec) > 1:
         return Split(ChunkKind.CASES, case_tasks_of(spec))

@@ -27,7 +27,7 @@ from pydantic import ValidationError
 
 from freefree.errors import InputError, SolverError
 from jobs import lifecycle
-from jobs.chunks import ChunkKind, Split, chunk_kind, split_of, stage_after
+from jobs.chunks import ChunkKind, Split, case_tasks_of, chunk_kind, split_of, stage_after
 from jobs.inputs import input_sha256, store_resolver
 from jobs.lifecycle import StartAction
 from jobs.reductions import KeptReductions, Reductions
@@ -193,11 +193,12 @@ def _reduction_keys(store: Store, rec: dict, spec: JobSpec) -> dict[str, str]:
 
 def _split(store: Store, rec: dict, spec: JobSpec) -> Split:
     """How the job runs: as its record says once its chunks were sent; else one task per part to reduce
-    when two or more of its parts are not kept yet, else the frequency-response chunks of its spec."""
+    when two or more of its parts are not kept yet (or one, with its cases split), else the case tasks or
+    the frequency-response chunks of its spec (:func:`jobs.chunks.split_of`)."""
     if rec.get("chunks"):
         return Split(chunk_kind(rec), int(rec["chunks"]["of"]))
     parts = parts_reduced_in_job(spec)
-    if len(parts) < 2:
+    if not parts or (len(parts) < 2 and case_tasks_of(spec) == 1):
         return split_of(spec, len(parts), 0)
     keys, error = _classified(lambda: _reduction_keys(store, rec, spec), rec["id"])
     if error is not None:            # a missing input: the one-task run reports it
@@ -226,7 +227,7 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
     spec, error = _classified(lambda: parse_spec(rec["spec"]), job_id)
     if error is None and dispatch_chunk is not None:
         split = _split(store, rec, spec)
-        if split.n > 1:
+        if split.n > 1 or stage_after(spec, split.kind) is not None:
             return _dispatch_chunks(store, rec, spec, split, dispatch_chunk,
                                     resend_started=started.action is StartAction.RUN,
                                     limits=Limits(heartbeat_seconds, max_frequencies, time_limits))

@@ -68,6 +68,35 @@ def test_case_tasks_of_one_case_each_store_every_cases_shapes(store_factory, lau
     same(split, one)
 
 
+def test_one_part_left_to_reduce_is_reduced_once_before_the_case_tasks(store_factory, launcher, tmp_path,
+                                                                       monkeypatch):
+    """A job whose cases are split and one of whose parts is not kept yet reduces that part in a stage of its
+    own (so that the case tasks do not each reduce it), then runs its case tasks."""
+    from jobs import tables as t
+    from jobs.reductions import Reductions
+    st = store_factory()
+    spec = stored_spec(st, "alice", launcher, tmp_path)
+    one, _ = run(st, "alice", spec, parallel=False)
+    with st.db.writing() as conn:                    # the payload's reduction is forgotten, the vehicle's kept
+        conn.execute(t.reductions.delete().where(t.reductions.c.key == one["substructures"]["payload"]["key"]))
+    kept: list[str] = []
+    real_put = Reductions.put
+    monkeypatch.setattr(Reductions, "put", lambda self, owner, key, part, job_id: (kept.append(key),
+                                                                                   real_put(self, owner, key, part,
+                                                                                            job_id))[1])
+    from jobs import lifecycle
+    stages: list[tuple[str, str, int]] = []
+    real_begin = lifecycle.begin_stage
+    monkeypatch.setattr(lifecycle, "begin_stage", lambda store, jid, after, split: (
+        stages.append((after.value, split.kind.value, split.n)), real_begin(store, jid, after, split))[1])
+    split, rec = run(st, "alice", {**spec, "case_tasks": 2}, parallel=True)
+    assert kept == [one["substructures"]["payload"]["key"]]
+    assert stages == [("reductions", "cases", 2)]
+    assert rec["chunks"]["kind"] == "cases" and rec["chunks"]["of"] == 2
+    assert [split["substructures"][p]["reused"] for p in PARTS] == [True, False]
+    same(split, one)
+
+
 def test_a_message_of_an_ended_stage_runs_nothing(store_factory, launcher, tmp_path):
     """Once the reductions are done and the job's two case tasks recorded, a late copy of a reduction
     message for a chunk the case stage does not hold is not claimed and leaves the record as it is."""
