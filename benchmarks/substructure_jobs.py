@@ -21,8 +21,9 @@ and its second job (the same spec again) finds what the first kept. A job's time
 finished_at (queueing, the chunk messages, the join, the result written). ``--case-tasks``: the spec's
 ``case_tasks`` of each row (the cases split over that many tasks after the reductions; every value runs on 1
 and 2 workers). Baseline: 1 worker with the first ``--case-tasks`` value (default: the spec's own), measured in
-the same run. Also measured in this process (on the workers' threads): each part's reduction and the analysis alone, where
-the time goes; and the load average when the jobs started (another process's load slows every row).
+the same run. Also measured in this process (on the workers' threads): each part's reduction and the analysis
+alone, where the time goes; and the load average when the jobs started (another process's load slows every
+row).
 """
 from __future__ import annotations
 

@@ -269,6 +269,11 @@ def _in_order(partials: list[dict]) -> list[dict]:
     return parts
 
 
+def _joined_provenance(parts: list[dict], **split) -> dict:
+    """The first chunk's provenance, with the slowest chunk's wall time and how the job was split."""
+    return dict(parts[0]["provenance"], wall_seconds=max(p["provenance"]["wall_seconds"] for p in parts), **split)
+
+
 def join_case_chunks(partials: list[dict]) -> dict:
     """One result from the partial results of an analysis job's case tasks (any order): the cases in spec
     order, the comparison block recomputed over all of them. Each task assembles the same system and runs
@@ -279,8 +284,7 @@ def join_case_chunks(partials: list[dict]) -> dict:
     joined["cases"] = [c for p in parts for c in p["cases"]]
     if all("frf" in c for c in joined["cases"]):
         joined["comparison"] = frf.comparison([(c["name"], c["frf"]["outputs"]) for c in joined["cases"]])
-    joined["provenance"] = dict(parts[0]["provenance"], wall_seconds=max(p["provenance"]["wall_seconds"] for p in parts),
-                                case_tasks=len(parts))
+    joined["provenance"] = _joined_provenance(parts, case_tasks=len(parts))
     return joined
 
 
@@ -306,7 +310,6 @@ def join_chunks(partials: list[dict]) -> dict:
         cases.append(dict(case, frf=block))
     joined["cases"] = cases
     joined["comparison"] = frf.comparison([(c["name"], c["frf"]["outputs"]) for c in cases])
-    joined["provenance"] = dict(parts[0]["provenance"], wall_seconds=max(p["provenance"]["wall_seconds"] for p in parts),
-                                chunks=n)
+    joined["provenance"] = _joined_provenance(parts, chunks=n)
     return joined
 
