@@ -9,6 +9,7 @@ part, or an analysis with ``case_tasks`` = n; :mod:`jobs.chunks`) is sent as n c
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import select
@@ -63,14 +64,18 @@ def this_runner() -> str:
 
 class Heartbeat:
     """Beat the job record every ``seconds`` from a child process (:mod:`jobs.heartbeat`: a thread would
-    stall with every GIL-holding LAPACK call) until :meth:`set` is called or this process dies. If the child
-    cannot be started, a thread beats instead, with a warning."""
+    stall with every GIL-holding LAPACK call) until :meth:`set` is called or this process dies. The child
+    starts beside the job's work, not before it (its interpreter's start-up is most of a short chunk's
+    overhead): a watcher thread waits for its "ready", and if the child dies first or says something else,
+    or says nothing within ``START_TIMEOUT``, beats from that thread instead, with a warning (``fell_back``).
+    The watcher also reaps the child once it ends."""
 
     START_TIMEOUT = 20.0
 
     def __init__(self, store: Store, job_id: str, seconds: float):
-        from jobs.heartbeat import LAUNCH, READY, beat_once
-        self._thread_stop: Optional[threading.Event] = None
+        from jobs.heartbeat import LAUNCH
+        self._stopped = threading.Event()
+        self.fell_back = threading.Event()
         self._proc: Optional[subprocess.Popen] = None
         package_root = str(Path(__file__).resolve().parents[1])
         try:
@@ -78,43 +83,53 @@ class Heartbeat:
                 [sys.executable, "-I", "-c", LAUNCH, package_root, str(store.root), job_id, repr(float(seconds))],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True, text=True,
                 env={**os.environ, "FREEFREE_DATABASE_URL": store.db.url})
-            ready, _, _ = select.select([self._proc.stdout], [], [], self.START_TIMEOUT)
-            line = self._proc.stdout.readline().strip() if ready else ""
-            if line != READY:
-                raise OSError(f"it did not start (said {line!r}, exit status {self._proc.poll()})")
         except OSError as exc:
             log.warning("job %s: heartbeat process not started (%s); beating from a thread", job_id, exc)
-            if self._proc is not None:
-                self._proc.kill()
-                self._proc.wait()
-            self._proc = None
-            self._thread_stop = threading.Event()
+            target = self._beat_here
+        else:
+            target = self._watch
+        threading.Thread(target=target, args=(store, job_id, seconds), name=f"heartbeat-{job_id}",
+                         daemon=True).start()
 
-            def beat(stop=self._thread_stop):
-                while not stop.wait(seconds):
-                    beat_once(store, job_id)
-            threading.Thread(target=beat, name=f"heartbeat-{job_id}", daemon=True).start()
+    def _watch(self, store: Store, job_id: str, seconds: float) -> None:
+        from jobs.heartbeat import READY
+        proc = self._proc
+        ready, _, _ = select.select([proc.stdout], [], [], self.START_TIMEOUT)
+        line = proc.stdout.readline().strip() if ready else ""
+        if line != READY and not self._stopped.is_set():
+            log.warning("job %s: heartbeat process did not start (said %r, exit status %s); beating from a "
+                        "thread", job_id, line, proc.poll())
+            proc.kill()
+            proc.wait()
+            proc.stdout.close()
+            self._beat_here(store, job_id, seconds)
+            return
+        proc.wait()                       # it ends when set() closes its standard input
+        proc.stdout.close()
+
+    def _beat_here(self, store: Store, job_id: str, seconds: float) -> None:
+        from jobs.heartbeat import beat_once
+        self.fell_back.set()
+        while not self._stopped.wait(seconds):
+            beat_once(store, job_id)
 
     def set(self) -> None:
-        """Stop beating (the job ended here)."""
-        if self._thread_stop is not None:
-            self._thread_stop.set()
+        """Stop beating (the job ended here); the child ends by itself once its standard input closes."""
+        self._stopped.set()
         if self._proc is not None:
-            self._proc.stdin.close()
-            try:
-                self._proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
-            self._proc.stdout.close()
-
+            with contextlib.suppress(OSError):
+                self._proc.stdin.close()
 
 
 def _progress(store: Store, job_id: str, report: bool):
     """A progress callback: it raises JobCancelled once the job is no longer running; with ``report`` it
-    also records the stage (chunks of one job run side by side, so they only beat)."""
+    also records the stage and beats, else it only reads the status (chunks of one job run side by side and
+    their heartbeats beat for them: no write, no fsync)."""
     def progress(stage: str, fraction: float) -> None:
-        status = lifecycle.record_progress(store, job_id, stage if report else None, fraction)
+        if report:
+            status = lifecycle.record_progress(store, job_id, stage, fraction)
+        else:
+            status = (store.get_job(job_id) or {}).get("status")
         if status != JobStatus.RUNNING.value:
             raise JobCancelled()
     return progress
@@ -214,8 +229,8 @@ def execute(store: Store, job_id: str, *, max_attempts: int, heartbeat_seconds: 
 
     With a ``dispatch_chunk``, a job split into n > 1 chunks (:func:`_split`: its parts' reductions, its case
     tasks, or the chunks of a direct FRF) is not run here: n chunk messages are sent (:func:`execute_chunk`),
-    and the last one to finish joins them into the result (or sends the next stage's). ``time_limits``: the exceptions that mean the job passed its
-    soft time limit."""
+    and the last one to finish joins them into the result (or sends the next stage's). ``time_limits``: the
+    exceptions that mean the job passed its soft time limit."""
     started = lifecycle.start(store, job_id, runner=this_runner(), host=this_host(), max_attempts=max_attempts)
     rec = started.record
     if rec is None:

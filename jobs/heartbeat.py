@@ -15,7 +15,8 @@ alive until the task's hard time limit kills it.
 It beats through the plain database driver (:mod:`jobs.beat`), so that it starts in a fraction of a second.
 Run by :class:`jobs.execute.Heartbeat` in an isolated interpreter (``python -I``: no current directory or
 PYTHONPATH on sys.path, so nothing in the worker's folder can shadow a module), which reports "ready" on its
-standard output before the first beat; a store write that fails (a full disk, the database away) is logged
+standard output before the first beat (the job's work does not wait for it: a thread of the worker does, and
+beats itself if the child never says it); a store write that fails (a full disk, the database away) is logged
 and tried again at the next beat. The database URL comes in ``FREEFREE_DATABASE_URL``, not on the command line.
 """
 from __future__ import annotations

@@ -82,7 +82,10 @@ def test_heartbeat_beats_until_set_and_stops_for_a_finished_job(tmp_path):
     time.sleep(0.8)
     assert _beat(st, jid) > t0
     hb.set()
-    assert hb._proc.poll() is not None
+    hb._proc.wait(5)                                  # the child ends once its standard input closes
+    last = _beat(st, jid)
+    time.sleep(0.4)
+    assert _beat(st, jid) == last and not hb.fell_back.is_set()
     # a job that is no longer running ends its heartbeat by itself
     jid2 = _running_job(st)
     hb2 = Heartbeat(st, jid2, 0.1)
@@ -145,17 +148,20 @@ def test_a_heartbeat_process_that_cannot_start_falls_back_to_a_thread(tmp_path, 
     monkeypatch.chdir(tmp_path)
     jid = _running_job(st)
     hb = Heartbeat(st, jid, 0.1)
-    assert hb._proc is not None and hb._proc.poll() is None          # the isolated child runs
+    assert not hb.fell_back.wait(1.0) and hb._proc.poll() is None     # the isolated child runs
     hb.set()
     monkeypatch.setattr(jobs.heartbeat, "LAUNCH", "raise SystemExit(3)")
     t0 = _beat(st, jid)
     hb = Heartbeat(st, jid, 0.1)
     try:
-        assert hb._proc is None and hb._thread_stop is not None
+        assert hb.fell_back.wait(10) and hb._proc.poll() == 3
         time.sleep(0.5)
         assert _beat(st, jid) > t0
     finally:
         hb.set()
+    last = _beat(st, jid)
+    time.sleep(0.4)
+    assert _beat(st, jid) == last                    # the thread stops with set() too
 
 
 def test_a_redispatch_sends_only_chunks_never_started_and_a_failed_send_is_tried_again(tmp_path):
