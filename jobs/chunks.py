@@ -75,8 +75,8 @@ def chunk_kind(rec: dict) -> ChunkKind:
 
 
 def chunks_waiting(rec: dict) -> bool:
-    """A job split into frequency-response chunks with some chunk not started yet: it waits in the queue
-    for a worker (as a queued job does), and nobody beats for it until that chunk starts."""
+    """A job split into chunks (of its current stage) with some chunk not started yet: it waits in the
+    queue for a worker (as a queued job does), and nobody beats for it until that chunk starts."""
     chunks = rec.get("chunks") or {}
     if "started" not in chunks:
         return False

@@ -1,11 +1,12 @@
 """Running one delivered job or chunk message: the worker's side of the lifecycle, free of Celery.
 
 :func:`execute` takes a job (:func:`jobs.lifecycle.start`), runs it (:func:`jobs.runners.run_job`) with a
-heartbeat beside it, stores its result and records how it ended; a job split into n > 1 chunks (a direct
-frequency response with ``frf.chunks`` = n, an analysis with two or more parts to reduce: one chunk per
-part, or an analysis with ``case_tasks`` = n; :mod:`jobs.chunks`) is sent as n chunk messages instead
-(:func:`execute_chunk`), and the last chunk to finish joins them, or sends the chunks of the job's next stage
-(the case tasks after the reductions). The Celery tasks of :mod:`worker.tasks` only call these two functions.
+heartbeat beside it, stores its result and records how it ended; a job split into chunks (a direct
+frequency response with ``frf.chunks`` = n; an analysis with two or more parts to reduce, or one and its
+cases split: one chunk per part; an analysis with ``case_tasks`` = n; :mod:`jobs.chunks`) is sent as chunk
+messages instead (:func:`execute_chunk`), and the last chunk to finish joins them, or sends the chunks of
+the job's next stage (the case tasks after the reductions). The Celery tasks of :mod:`worker.tasks` only
+call these two functions.
 """
 from __future__ import annotations
 
@@ -64,13 +65,16 @@ def this_runner() -> str:
 
 class Heartbeat:
     """Beat the job record every ``seconds`` from a child process (:mod:`jobs.heartbeat`: a thread would
-    stall with every GIL-holding LAPACK call) until :meth:`set` is called or this process dies. The child
-    starts beside the job's work, not before it (its interpreter's start-up is most of a short chunk's
-    overhead): a watcher thread waits for its "ready", and if the child dies first or says something else,
-    or says nothing within ``START_TIMEOUT``, beats from that thread instead, with a warning (``fell_back``).
-    The watcher also reaps the child once it ends."""
+    stall with every GIL-holding LAPACK call) until :meth:`set` is called (a beat under way may still land)
+    or this process dies. The child starts beside the job's work, not before it (its interpreter's start-up
+    is most of a short chunk's overhead): a watcher thread waits for its "ready", and if the child dies
+    first or says something else, says nothing within ``START_TIMEOUT``, or dies of anything but the end of
+    its job later, beats from that thread instead, with a warning (``fell_back``). After :meth:`set` the
+    watcher gives the child ``STOP_TIMEOUT`` seconds to end (a beat stuck on an unreachable database) before
+    it kills it, and reaps it."""
 
     START_TIMEOUT = 20.0
+    STOP_TIMEOUT = 5.0
 
     def __init__(self, store: Store, job_id: str, seconds: float):
         from jobs.heartbeat import LAUNCH
@@ -104,8 +108,19 @@ class Heartbeat:
             proc.stdout.close()
             self._beat_here(store, job_id, seconds)
             return
-        proc.wait()                       # it ends when set() closes its standard input
+        while proc.poll() is None and not self._stopped.wait(1.0):
+            pass
+        if self._stopped.is_set():            # set() closed its standard input: it ends by itself
+            try:
+                proc.wait(self.STOP_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
         proc.stdout.close()
+        if proc.returncode != 0 and not self._stopped.is_set():
+            log.warning("job %s: heartbeat process died (exit status %s); beating from a thread", job_id,
+                        proc.returncode)
+            self._beat_here(store, job_id, seconds)
 
     def _beat_here(self, store: Store, job_id: str, seconds: float) -> None:
         from jobs.heartbeat import beat_once
@@ -284,7 +299,7 @@ def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Sp
     if len(rec["chunks"]["done"]) == n:
         stop = Heartbeat(store, job_id, limits.heartbeat_seconds)
         try:
-            return _after_chunks(store, rec, spec, n, dispatch_chunk, limits)
+            return _join_or_next_stage(store, rec, spec, n, dispatch_chunk, limits)
         except JobCancelled:
             return JobStatus.CANCELLED.value
         finally:
@@ -295,7 +310,7 @@ def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Sp
     return JobStatus.RUNNING.value
 
 
-def _after_chunks(store: Store, rec: dict, spec: JobSpec, n: int, dispatch_chunk: Optional[DispatchChunk],
+def _join_or_next_stage(store: Store, rec: dict, spec: JobSpec, n: int, dispatch_chunk: Optional[DispatchChunk],
                   limits: Limits) -> str:
     """Every one of the job's ``n`` chunks is done: send the chunks of its next stage
     (:func:`jobs.chunks.stage_after`; their partial results replace this stage's), or join. Without a
@@ -306,7 +321,10 @@ def _after_chunks(store: Store, rec: dict, spec: JobSpec, n: int, dispatch_chunk
     hold("stage-ending")
     staged = lifecycle.begin_stage(store, rec["id"], chunk_kind(rec), after)
     if staged is None:                   # another delivery moved the job on, or it ended
-        return (store.get_job(rec["id"]) or {}).get("status", "unknown")
+        status = (store.get_job(rec["id"]) or {}).get("status", "unknown")
+        if status in ENDED_WITHOUT_RESULT:
+            _drop_chunk_files(store, rec["id"])
+        return status
     store.drop_partials(rec["id"])
     log.info("job %s: %d %s chunks done; sending %d %s chunks", rec["id"], n, chunk_kind(rec).value, after.n,
              after.kind.value)
@@ -323,7 +341,7 @@ def _join(store: Store, rec: dict, spec: JobSpec, n: int, *, max_frequencies: in
     (:func:`jobs.runners.join_case_chunks`), or the system assembled from the reductions the chunks kept and
     analysed (the whole analysis runs here)."""
     job_id = rec["id"]
-    partials = [store.get_partial(job_id, i) for i in range(n)]
+    partials = [store.get_partial(job_id, i, chunk_kind(rec).value) for i in range(n)]
     if chunk_kind(rec) is ChunkKind.FRF:
         result, error = _classified(lambda: join_chunks(partials), job_id)
     elif chunk_kind(rec) is ChunkKind.CASES:
@@ -344,10 +362,10 @@ def _chunk_result(store: Store, rec: dict, spec: JobSpec, chunk: int, n: int, ma
     kind = chunk_kind(rec)
     if kind is not ChunkKind.REDUCTIONS:          # its parts' reductions taken where kept, and kept where made
         share = {"frf_chunk": (chunk, n)} if kind is ChunkKind.FRF else {"case_chunk": (chunk, n)}
+        stores_shapes = kind is ChunkKind.CASES or chunk == 0      # a case task its cases', FRF chunk 0 all
         return to_json_ready(run_job(spec, resolve, _progress(store, job_id, False), max_frequencies=max_frequencies,
-                                     shapes_sink=shapes_sink(store, job_id) if chunk == 0 or kind is ChunkKind.CASES
-                                     else None, reduce=KeptReductions(Reductions(store), rec["owner"], job_id),
-                                     **share))
+                                     shapes_sink=shapes_sink(store, job_id) if stores_shapes else None,
+                                     reduce=KeptReductions(Reductions(store), rec["owner"], job_id), **share))
     t0 = time.perf_counter()
     name = parts_reduced_in_job(spec)[chunk]
     key = reduction_key(spec, name, part_hashes(spec, name, input_sha256(spec, resolve)))
@@ -365,7 +383,7 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
                   dispatch_chunk: Optional[DispatchChunk] = None) -> str:
     """Run chunk ``chunk`` of ``n`` of a chunked job (:func:`_chunk_result`); the last chunk to finish joins
     them (:func:`_join`) and stores the job's result, or sends the chunks of the job's next stage
-    (:func:`_after_chunks`). A redelivered chunk whose worker died on this host runs again at once (a
+    (:func:`_join_or_next_stage`). A redelivered chunk whose worker died on this host runs again at once (a
     reduction it kept before it died is taken, not made again). The chunk is one of the job's current stage:
     ``n`` is taken from the record (a message sent for an earlier stage runs the chunk of the same number now,
     or none)."""
@@ -375,7 +393,7 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         # done, started by a runner that may still be alive (a copy sent again while the first waited),
         # not a chunk of the job's current stage, or the job is no longer running
         return "unknown" if rec is None else rec["status"]
-    n = int(rec["chunks"]["of"])
+    n, kind = int(rec["chunks"]["of"]), chunk_kind(rec)
     if claim.retaken:
         log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
     stop = Heartbeat(store, job_id, heartbeat_seconds)
@@ -385,23 +403,31 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         part, error = _classified(lambda: _chunk_result(store, rec, spec, chunk, n, max_frequencies), job_id,
                                   time_limits)
         if error is not None:
-            store.drop_partials(job_id)
-            store.drop_shapes(job_id)
+            _drop_chunk_files(store, job_id)
             return _finish(store, job_id, None, error)
-        store.put_partial(job_id, chunk, part)
-        done = store.finish_chunk(job_id, chunk, n)
+        store.put_partial(job_id, chunk, part, kind.value)
+        done = store.finish_chunk(job_id, chunk, kind.value)
         if not done.last:
-            if done.record["status"] == JobStatus.CANCELLED.value:
-                store.drop_partials(job_id)
-            return done.record["status"]
+            if done.record is not None and done.record["status"] in ENDED_WITHOUT_RESULT:
+                _drop_chunk_files(store, job_id)
+            return "unknown" if done.record is None else done.record["status"]
         hold("chunks-done")
-        return _after_chunks(store, done.record, spec, n, dispatch_chunk,
-                             Limits(heartbeat_seconds, max_frequencies, time_limits))
+        return _join_or_next_stage(store, done.record, spec, n, dispatch_chunk,
+                                   Limits(heartbeat_seconds, max_frequencies, time_limits))
     except JobCancelled:
-        store.drop_partials(job_id)
+        _drop_chunk_files(store, job_id)
         return JobStatus.CANCELLED.value
     finally:
         stop.set()
+
+
+ENDED_WITHOUT_RESULT = (JobStatus.CANCELLED.value, JobStatus.FAILED.value)
+
+
+def _drop_chunk_files(store: Store, job_id: str) -> None:
+    """A chunked job that ends without a result: its chunks' partial results and mode-shape downloads go."""
+    store.drop_partials(job_id)
+    store.drop_shapes(job_id)
 
 
 def hold(point: str) -> None:

@@ -1,4 +1,4 @@
-"""The bytes of the store that are files: results, the partial results of FRF chunks and the mode-shape
+"""The bytes of the store that are files: results, the partial results of chunks and the mode-shape
 downloads, under ``results/`` of the data directory, each written atomically (a temporary file renamed)."""
 from __future__ import annotations
 
@@ -11,6 +11,10 @@ import tempfile
 import uuid
 from pathlib import Path
 from typing import Any, Optional
+
+from jobs.chunks import ChunkKind
+
+PARTIAL_KINDS = tuple(k.value for k in ChunkKind)      # the chunk kinds a partial result file may be of
 
 ID_RE = re.compile(r"^(mat|job)_[0-9a-f]{32}$")
 
@@ -59,26 +63,30 @@ class ResultFiles:
     def put_result(self, jid: str, result: dict) -> None:
         atomic_write_json(self.results / f"{jid}.json", result)
 
-    def _partial_path(self, jid: str, chunk: int) -> Path:
-        return self.results / f"{jid}.chunk{int(chunk)}.json"
+    def _partial_path(self, jid: str, chunk: int, kind: str = "frf") -> Path:
+        """One file per (chunk kind, chunk): the two stages of a job never share a file."""
+        prefix = "" if kind == "frf" else f"{kind}-"
+        return self.results / f"{jid}.{prefix}chunk{int(chunk)}.json"
 
-    def put_partial(self, jid: str, chunk: int, result: dict) -> None:
-        """The partial result of one chunk of a job's frequency response."""
-        atomic_write_json(self._partial_path(jid, chunk), result)
+    def put_partial(self, jid: str, chunk: int, result: dict, kind: str = "frf") -> None:
+        """The partial result of chunk ``chunk`` of a job's chunks of ``kind`` (:class:`jobs.chunks.ChunkKind`)."""
+        atomic_write_json(self._partial_path(jid, chunk, kind), result)
 
-    def get_partial(self, jid: str, chunk: int) -> Optional[dict]:
-        return _read_json(self._partial_path(jid, chunk))
+    def get_partial(self, jid: str, chunk: int, kind: str = "frf") -> Optional[dict]:
+        return _read_json(self._partial_path(jid, chunk, kind))
 
     def remove_result_files(self, jid: str, chunks_of: Optional[int] = None) -> None:
         """Delete a job's result and the partial results of its ``chunks_of`` chunks (by name: no listing of
         the results folder)."""
         (self.results / f"{jid}.json").unlink(missing_ok=True)
         for i in range(int(chunks_of or 0)):
-            self._partial_path(jid, i).unlink(missing_ok=True)
+            for kind in PARTIAL_KINDS:
+                self._partial_path(jid, i, kind).unlink(missing_ok=True)
         self.drop_shapes(jid)
 
     def drop_partials(self, jid: str) -> None:
-        for p in self.results.glob(f"{jid}.chunk*.json"):
+        """Every partial result of the job, of every kind."""
+        for p in self.results.glob(f"{jid}.*chunk*.json"):
             p.unlink(missing_ok=True)
 
     def put_shapes(self, jid: str, case_index: int, blob: bytes) -> None:

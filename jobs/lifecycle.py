@@ -198,22 +198,27 @@ def reap(store: Store, job_id: str, *, stale_after: float, max_attempts: int, en
     return "requeued"
 
 
-# -- chunks (frequency-response chunks, or one reduction per part) -----------------------------------
+# -- chunks (frequency-response chunks, one reduction per part, or case tasks; stage by stage) -------
 def mark_chunks_sent(store: Store, job_id: str, split: Split, resend_started: bool) -> Optional[dict]:
     """Record that the job's ``split.n`` chunks (of ``split.kind``) not done are being sent; a first run or a
     requeued job (its chunks' workers lost) sends every chunk not done, a re-dispatch of a running job
     (chunks that waited too long) only those never started. The record as it now stands."""
-    n, kind = split.n, split.kind.value
-
     def decide(rec: dict) -> Decision:
         chunks = rec.get("chunks") or {}
         done = sorted(set(chunks.get("done", [])))
         started = sorted(set(done) | (set() if resend_started else set(chunks.get("started", []))))
-        return Decision(Change((RUNNING,), {
-            "chunks": {"of": n, "done": done, "started": started, "dispatched_at": now(), "kind": kind},
-            "joining": False, "heartbeat_at": now(), "progress": chunk_progress(len(done), n, kind)},
-            expect=(("chunks", rec.get("chunks")),)))
+        return Decision(_chunks_sent(rec, split, done, started))
     return _decide_and_apply(store, job_id, decide).record
+
+
+def _chunks_sent(rec: dict, split: Split, done: list[int], started: list[int]) -> Change:
+    """The change that records a running job's ``split`` as sent now, with ``done`` and ``started`` chunks
+    (expecting the chunks ``rec`` holds, so that a change in between decides again)."""
+    kind = split.kind.value
+    return Change((RUNNING,), {
+        "chunks": {"of": split.n, "done": done, "started": started, "dispatched_at": now(), "kind": kind},
+        "joining": False, "heartbeat_at": now(), "progress": chunk_progress(len(done), split.n, kind)},
+        expect=(("chunks", rec.get("chunks")),))
 
 
 def begin_stage(store: Store, job_id: str, after: ChunkKind, split: Split) -> Optional[dict]:
@@ -224,11 +229,7 @@ def begin_stage(store: Store, job_id: str, after: ChunkKind, split: Split) -> Op
         chunks = rec.get("chunks") or {}
         if chunk_kind(rec) is not after or len(set(chunks.get("done", []))) != int(chunks.get("of", -1)):
             return None
-        kind = split.kind.value
-        return Decision(Change((RUNNING,), {
-            "chunks": {"of": split.n, "done": [], "started": [], "dispatched_at": now(), "kind": kind},
-            "joining": False, "heartbeat_at": now(), "progress": chunk_progress(0, split.n, kind)},
-            expect=(("chunks", rec.get("chunks")),)))
+        return Decision(_chunks_sent(rec, split, [], []))
 
     done = _decide_and_apply(store, job_id, decide)
     return done.record if done.applied else None

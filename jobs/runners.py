@@ -278,7 +278,9 @@ def join_case_chunks(partials: list[dict]) -> dict:
     """One result from the partial results of an analysis job's case tasks (any order): the cases in spec
     order, the comparison block recomputed over all of them. Each task assembles the same system and runs
     the same ERD transformation, and every case is analysed on its own, so the joined result equals a
-    single-task run."""
+    single-task run to round-off (bit for bit in the tests), except for what a case's ``solver`` block says
+    of its task: the first case of each task computes its own fill ordering where a single task reuses
+    the first case's (``fill_ordering_reused``)."""
     parts = _in_order(partials)
     joined = {k: v for k, v in parts[0].items() if k != "partial"}
     joined["cases"] = [c for p in parts for c in p["cases"]]

@@ -4,7 +4,7 @@ Layout under the data directory::
 
     freefree.sqlite               the records (default; FREEFREE_DATABASE_URL may name PostgreSQL instead)
     matrices/<id>/<name>.<ext>    a matrix (the upload itself, or one matrix extracted from an OP4 file)
-    results/<id>.json             result JSON of a succeeded job (and the partial results of FRF chunks)
+    results/<id>.json             result JSON of a succeeded job (and the partial results of chunks)
     results/<id>.shapes/case<i>.bin  the mode-shape download of its case i (eigen.shapes)
     uploads/                      partial uploads (same file system, so finished ones move by rename)
 
@@ -453,16 +453,20 @@ class Store(MatrixRecords, ResultFiles):
                                                                           version=t.jobs.c.version + 1))
             return Claim(True, self._read(conn, jid), retaken)
 
-    def finish_chunk(self, jid: str, chunk: int, n: int) -> ChunkDone:
-        """Mark chunk ``chunk`` of ``n`` done (its partial result is stored); the chunk that completes a
-        running job's set also takes the join (``joining``), so exactly one chunk joins."""
+    def finish_chunk(self, jid: str, chunk: int, kind: str) -> ChunkDone:
+        """Mark chunk ``chunk`` of the job's chunks of ``kind`` done (its partial result is stored); the
+        chunk that completes a running job's set also takes the join (``joining``), so exactly one chunk
+        joins. A chunk of a stage the job has left (its chunks are of another kind now) marks nothing."""
         with self.db.writing() as conn:
             old = self._read(conn, jid, lock=True)
             if old is None:
                 return ChunkDone(None, False)
             chunks = old.get("chunks") or {}
+            if chunks.get("kind", "frf") != kind or not 0 <= chunk < int(chunks.get("of", 0)):
+                return ChunkDone(old, False)
+            n = int(chunks["of"])
             done = sorted(set(chunks.get("done", [])) | {int(chunk)})
-            new = {**old, "chunks": {**chunks, "of": n, "done": done,
+            new = {**old, "chunks": {**chunks, "done": done,
                                      "started": sorted(set(chunks.get("started", [])) | {int(chunk)})}}
             running = old["status"] == JobStatus.RUNNING.value
             last = running and len(done) == n and not old.get("joining")

@@ -1,7 +1,7 @@
 """The sweeper's pass over the store (run by every API process, every ``sweep_interval`` seconds).
 
 One pass reaps the running jobs whose worker stopped heartbeating (:func:`jobs.lifecycle.reap`), sends
-again the frequency-response chunks that waited too long and the messages the outbox owes, and removes
+again the chunks that waited too long and the messages the outbox owes, and removes
 partial uploads left by a dead API process, delivers the webhooks that are due; with ``FREEFREE_RETENTION_DAYS`` it also expires old results and
 deletes old records and unused matrices (:mod:`jobs.retention`). It reads the running and the queued-and-owed jobs only
 (indexed): finished jobs cost a sweep nothing.

@@ -35,7 +35,7 @@ def _broker_ok(app: FastAPI) -> None:
 async def _sweeper(app: FastAPI) -> None:
     """Every ``sweep_interval`` seconds: requeue (or fail, past max_attempts) the running jobs whose
     heartbeat is older than ``stale_after_seconds``: a job whose worker vanished is noticed without
-    anyone polling it; send again the FRF chunks that have waited past ``chunk_wait_seconds`` and the
+    anyone polling it; send again the chunks that have waited past ``chunk_wait_seconds`` and the
     messages the outbox owes; remove partial uploads left by a dead API process; with
     FREEFREE_RETENTION_DAYS, expire old results and delete old records and matrices (jobs.retention)."""
     settings: Settings = app.state.settings

@@ -188,3 +188,64 @@ def test_a_redispatch_sends_only_chunks_never_started_and_a_failed_send_is_tried
     out = []
     assert sweep_stale(st, stale_after=120, max_attempts=3, enqueue=out.append, chunk_wait=1800) == {
         jid: "chunks sent again"} and out == [jid]
+
+
+def test_a_heartbeat_set_before_its_child_is_ready_does_not_fall_back_and_reaps_it(tmp_path):
+    st = Store(tmp_path / "data")
+    jid = _running_job(st)
+    hb = Heartbeat(st, jid, 0.1)
+    hb.set()                                          # at once: the child has not said ready yet
+    hb._proc.wait(10)
+    time.sleep(1.2)                                   # the watcher has looked again
+    assert not hb.fell_back.is_set() and hb._proc.stdout.closed
+
+
+def _launch(monkeypatch, code: str) -> None:
+    import jobs.heartbeat
+    monkeypatch.setattr(jobs.heartbeat, "LAUNCH", code)
+
+
+def test_a_silent_child_is_killed_and_a_thread_beats(tmp_path, monkeypatch):
+    st = Store(tmp_path / "data")
+    jid = _running_job(st)
+    _launch(monkeypatch, "import time; time.sleep(60)")
+    monkeypatch.setattr(Heartbeat, "START_TIMEOUT", 0.5)
+    t0 = _beat(st, jid)
+    hb = Heartbeat(st, jid, 0.1)
+    try:
+        assert hb.fell_back.wait(10) and hb._proc.poll() is not None
+        time.sleep(0.5)
+        assert _beat(st, jid) > t0
+    finally:
+        hb.set()
+
+
+def test_a_child_killed_while_it_beats_is_replaced_by_a_thread(tmp_path):
+    st = Store(tmp_path / "data")
+    jid = _running_job(st)
+    hb = Heartbeat(st, jid, 0.1)
+    try:
+        t0 = _beat(st, jid)
+        deadline = time.monotonic() + 10
+        while _beat(st, jid) == t0:                   # the child beats
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        os.kill(hb._proc.pid, signal.SIGKILL)
+        assert hb.fell_back.wait(10)
+        t1 = _beat(st, jid)
+        time.sleep(0.5)
+        assert _beat(st, jid) > t1
+    finally:
+        hb.set()
+
+
+def test_a_child_that_does_not_end_after_set_is_killed(tmp_path, monkeypatch):
+    st = Store(tmp_path / "data")
+    jid = _running_job(st)
+    _launch(monkeypatch, "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); print('ready', "
+                         "flush=True); time.sleep(60)")
+    monkeypatch.setattr(Heartbeat, "STOP_TIMEOUT", 0.5)
+    hb = Heartbeat(st, jid, 0.1)
+    time.sleep(0.5)
+    hb.set()
+    assert hb._proc.wait(10) == -signal.SIGKILL and not hb.fell_back.is_set()

@@ -16,7 +16,7 @@ from jobs.status import TERMINAL
 
 log = logging.getLogger("freefree.worker")
 TASK_NAME = "freefree.run_job"
-CHUNK_TASK_NAME = "freefree.run_frf_chunk"     # both kinds of chunk (the name is older than the second kind)
+CHUNK_TASK_NAME = "freefree.run_frf_chunk"     # every kind of chunk (the name is older than the others)
 
 
 def _chunk_sender(app: Celery, queue: str):

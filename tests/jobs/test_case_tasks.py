@@ -97,9 +97,10 @@ def test_one_part_left_to_reduce_is_reduced_once_before_the_case_tasks(store_fac
     same(split, one)
 
 
-def test_a_message_of_an_ended_stage_runs_nothing(store_factory, launcher, tmp_path):
+def test_a_chunk_of_an_ended_stage_changes_nothing(store_factory, launcher, tmp_path):
     """Once the reductions are done and the job's two case tasks recorded, a late copy of a reduction
-    message for a chunk the case stage does not hold is not claimed and leaves the record as it is."""
+    message for a chunk the case stage does not hold is not claimed and leaves the record as it is, and a
+    reduction chunk that ends late marks nothing and overwrites no case task's partial result."""
     st = store_factory()
     spec = stored_spec(st, "alice", launcher, tmp_path)
     spec["substructures"].append({**copy.deepcopy(spec["substructures"][1]), "name": "payload2"})
@@ -119,6 +120,17 @@ def test_a_message_of_an_ended_stage_runs_nothing(store_factory, launcher, tmp_p
     assert before["chunks"]["kind"] == "cases" and before["chunks"]["started"] == []
     assert execute_chunk(st, jid, 2, 3, heartbeat_seconds=5) == "running"
     assert st.get_job(jid)["chunks"] == before["chunks"]
+    # a reduction chunk that was still running when a second copy of it completed the stage ends now: its
+    # partial result goes to a file of its own kind, and it marks nothing in the case stage
+    st.put_partial(jid, 0, {"part": "payload2"}, "reductions")
+    done = st.finish_chunk(jid, 0, "reductions")
+    assert not done.last and st.get_job(jid)["chunks"] == before["chunks"]
+    assert st.get_partial(jid, 0, "cases") is None
+    for i, n in sent[3:]:                                   # the case tasks run and join as before
+        status = execute_chunk(st, jid, i, n, heartbeat_seconds=5)
+    assert status == "succeeded" and [c["name"] for c in st.get_result(jid)["cases"]] == \
+        [c["name"] for c in spec["cases"]]
+    assert not list(st.results.glob(f"{jid}.*chunk*.json"))      # every partial result, of both kinds, gone
 
 
 def test_the_spec_refuses_a_split_it_cannot_make(launcher):
