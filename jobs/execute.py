@@ -42,7 +42,7 @@ from schemas.spec import JobSpec, parse_spec
 
 log = logging.getLogger("freefree.worker")
 
-DispatchChunk = Callable[[str, int, int], None]     # (job id, chunk, of n): send one chunk message
+DispatchChunk = Callable[[str, int, int, str], None]     # (job id, chunk, of n, kind): send one chunk message
 
 
 class JobCancelled(Exception):
@@ -306,7 +306,7 @@ def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Sp
             stop.set()
     for i in range(n):
         if i not in rec["chunks"]["started"]:
-            dispatch_chunk(job_id, i, n)
+            dispatch_chunk(job_id, i, n, split.kind.value)
     return JobStatus.RUNNING.value
 
 
@@ -330,7 +330,7 @@ def _join_or_next_stage(store: Store, rec: dict, spec: JobSpec, n: int, dispatch
              after.kind.value)
     hold("stage-recorded")
     for i in range(after.n):
-        dispatch_chunk(rec["id"], i, after.n)
+        dispatch_chunk(rec["id"], i, after.n, after.kind.value)
     return JobStatus.RUNNING.value
 
 
@@ -380,13 +380,19 @@ def _chunk_result(store: Store, rec: dict, spec: JobSpec, chunk: int, n: int, ma
 
 def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_seconds: float,
                   max_frequencies: int = 10_000, time_limits: tuple[type[BaseException], ...] = (),
-                  dispatch_chunk: Optional[DispatchChunk] = None) -> str:
+                  dispatch_chunk: Optional[DispatchChunk] = None, kind: Optional[str] = None) -> str:
     """Run chunk ``chunk`` of ``n`` of a chunked job (:func:`_chunk_result`); the last chunk to finish joins
     them (:func:`_join`) and stores the job's result, or sends the chunks of the job's next stage
     (:func:`_join_or_next_stage`). A redelivered chunk whose worker died on this host runs again at once (a
     reduction it kept before it died is taken, not made again). The chunk is one of the job's current stage:
-    ``n`` is taken from the record (a message sent for an earlier stage runs the chunk of the same number now,
-    or none)."""
+    ``n`` is taken from the record. A message sent for a stage the job has left (``kind``, the kind of chunk
+    it was sent for) runs nothing and sends the current stage's chunks that never started: it is a copy
+    sent again, or the redelivery of the chunk that began the stage and died before sending them all."""
+    limits = Limits(heartbeat_seconds, max_frequencies, time_limits)
+    if kind is not None:
+        rec = store.get_job(job_id)
+        if rec is not None and rec.get("chunks") and chunk_kind(rec).value != kind:
+            return _message_of_an_ended_stage(store, rec, dispatch_chunk, limits)
     claim = store.claim_chunk(job_id, chunk, this_runner(), this_host())
     rec = claim.record
     if not claim.run:
@@ -412,8 +418,7 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
                 _drop_chunk_files(store, job_id)
             return "unknown" if done.record is None else done.record["status"]
         hold("chunks-done")
-        return _join_or_next_stage(store, done.record, spec, n, dispatch_chunk,
-                                   Limits(heartbeat_seconds, max_frequencies, time_limits))
+        return _join_or_next_stage(store, done.record, spec, n, dispatch_chunk, limits)
     except JobCancelled:
         _drop_chunk_files(store, job_id)
         return JobStatus.CANCELLED.value
@@ -422,6 +427,21 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
 
 
 ENDED_WITHOUT_RESULT = (JobStatus.CANCELLED.value, JobStatus.FAILED.value)
+
+
+def _message_of_an_ended_stage(store: Store, rec: dict, dispatch_chunk: Optional[DispatchChunk],
+                               limits: Limits) -> str:
+    """The job's status, after sending its current stage's chunks that never started (see
+    :func:`execute_chunk`; a running job only, and only with a queue to send them to)."""
+    log.warning("job %s: a chunk message of an ended stage; sending the %s chunks not started", rec["id"],
+                chunk_kind(rec).value)
+    if rec["status"] != JobStatus.RUNNING.value or dispatch_chunk is None:
+        return rec["status"]
+    spec, error = _classified(lambda: parse_spec(rec["spec"]), rec["id"])
+    if error is not None:
+        return rec["status"]
+    return _dispatch_chunks(store, rec, spec, Split(chunk_kind(rec), int(rec["chunks"]["of"])), dispatch_chunk,
+                            resend_started=False, limits=limits)
 
 
 def _drop_chunk_files(store: Store, job_id: str) -> None:

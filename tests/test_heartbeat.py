@@ -170,11 +170,11 @@ def test_a_redispatch_sends_only_chunks_never_started_and_a_failed_send_is_tried
     st = Store(tmp_path)
     jid = _running_job(st, chunks={"of": 4, "done": [0], "started": [0, 1], "dispatched_at": now()})
     sent = []
-    assert _dispatch_chunks(st, st.get_job(jid), None, Split(ChunkKind.FRF, 4), lambda j, i, n: sent.append(i),
+    assert _dispatch_chunks(st, st.get_job(jid), None, Split(ChunkKind.FRF, 4), lambda j, i, n, k: sent.append(i),
                             resend_started=False) == "running"
     assert sent == [2, 3]                   # chunk 1 runs: not sent twice
     sent.clear()
-    assert _dispatch_chunks(st, st.get_job(jid), None, Split(ChunkKind.FRF, 4), lambda j, i, n: sent.append(i),
+    assert _dispatch_chunks(st, st.get_job(jid), None, Split(ChunkKind.FRF, 4), lambda j, i, n, k: sent.append(i),
                             resend_started=True) == "running"
     assert sent == [1, 2, 3]                # a requeued job: its started chunks' workers are gone
     # the broker is down at the sweep: the mark is undone, and the next sweep sends it

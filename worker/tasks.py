@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import Optional
 
 from celery import Celery
 from celery.exceptions import SoftTimeLimitExceeded
@@ -20,9 +21,10 @@ CHUNK_TASK_NAME = "freefree.run_frf_chunk"     # every kind of chunk (the name i
 
 
 def _chunk_sender(app: Celery, queue: str):
-    """The ``dispatch_chunk`` of :mod:`jobs.execute`: (job id, chunk, of n) -> one chunk message on ``queue``."""
-    def dispatch(jid: str, i: int, n: int) -> None:
-        app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], queue=queue)
+    """The ``dispatch_chunk`` of :mod:`jobs.execute`: (job id, chunk, of n, kind) -> one chunk message on
+    ``queue`` (a message without ``kind``, from an earlier release, runs as the job's current stage's)."""
+    def dispatch(jid: str, i: int, n: int, kind: str) -> None:
+        app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], kwargs={"kind": kind}, queue=queue)
     return dispatch
 
 
@@ -47,7 +49,7 @@ def register(app: Celery):
         return status
 
     @app.task(name=CHUNK_TASK_NAME, bind=True, ignore_result=True)
-    def run_chunk_task(self, job_id: str, chunk: int, n: int) -> str:
+    def run_chunk_task(self, job_id: str, chunk: int, n: int, kind: Optional[str] = None) -> str:
         from jobs.execute import execute_chunk
         from jobs.webhooks import deliver_quietly
         s = self.app.freefree_settings
@@ -55,7 +57,7 @@ def register(app: Celery):
         store = s.store()
         status = execute_chunk(store, job_id, chunk, n, heartbeat_seconds=s.heartbeat_seconds,
                                max_frequencies=s.max_frequencies, time_limits=(SoftTimeLimitExceeded,),
-                               dispatch_chunk=_chunk_sender(self.app, s.queue))
+                               dispatch_chunk=_chunk_sender(self.app, s.queue), kind=kind)
         log.info("job %s chunk %d/%d: %s in %.2f s", job_id, chunk + 1, n, status, time.perf_counter() - t0)
         if status in TERMINAL:
             deliver_quietly(store, s, job_id)     # the join ended the job

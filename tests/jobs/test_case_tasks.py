@@ -98,9 +98,11 @@ def test_one_part_left_to_reduce_is_reduced_once_before_the_case_tasks(store_fac
 
 
 def test_a_chunk_of_an_ended_stage_changes_nothing(store_factory, launcher, tmp_path):
-    """Once the reductions are done and the job's two case tasks recorded, a late copy of a reduction
-    message for a chunk the case stage does not hold is not claimed and leaves the record as it is, and a
-    reduction chunk that ends late marks nothing and overwrites no case task's partial result."""
+    """Once the reductions are done and the job's two case tasks recorded: a message of the reductions (a
+    copy sent again, or the redelivery of the chunk that recorded the case stage and died before sending
+    its messages) runs nothing and sends the case tasks not started; a message without its kind (an earlier
+    release's) for a chunk the case stage does not hold is not claimed; and a reduction chunk that ends
+    late marks nothing and overwrites no case task's partial result."""
     st = store_factory()
     spec = stored_spec(st, "alice", launcher, tmp_path)
     spec["substructures"].append({**copy.deepcopy(spec["substructures"][1]), "name": "payload2"})
@@ -109,25 +111,32 @@ def test_a_chunk_of_an_ended_stage_changes_nothing(store_factory, launcher, tmp_
     spec["case_tasks"] = 2
     from jobs.execute import execute
     jid = st.create_job("alice", spec)["id"]
-    sent: list[tuple[int, int]] = []
-    assert execute(st, jid, max_attempts=3, heartbeat_seconds=5,
-                   dispatch_chunk=lambda j, i, n: sent.append((i, n))) == "running"
-    assert sent == [(0, 3), (1, 3), (2, 3)], sent
-    for i, n in list(sent):
-        execute_chunk(st, jid, i, n, heartbeat_seconds=5, dispatch_chunk=lambda j, i, n: sent.append((i, n)))
-    assert sent[3:] == [(0, 2), (1, 2)]
+    sent: list[tuple[int, int, str]] = []
+
+    def send(job_id: str, i: int, n: int, kind: str) -> None:
+        sent.append((i, n, kind))
+    assert execute(st, jid, max_attempts=3, heartbeat_seconds=5, dispatch_chunk=send) == "running"
+    assert sent == [(0, 3, "reductions"), (1, 3, "reductions"), (2, 3, "reductions")], sent
+    for i, n, kind in list(sent):
+        execute_chunk(st, jid, i, n, heartbeat_seconds=5, dispatch_chunk=send, kind=kind)
+    assert sent[3:] == [(0, 2, "cases"), (1, 2, "cases")]
     before = st.get_job(jid)
     assert before["chunks"]["kind"] == "cases" and before["chunks"]["started"] == []
+    del sent[:]                                      # as if the chunk that recorded the stage died here
+    assert execute_chunk(st, jid, 1, 3, heartbeat_seconds=5, dispatch_chunk=send, kind="reductions") == "running"
+    assert sent == [(0, 2, "cases"), (1, 2, "cases")]
+    after = st.get_job(jid)["chunks"]
+    assert {**after, "dispatched_at": None} == {**before["chunks"], "dispatched_at": None}
     assert execute_chunk(st, jid, 2, 3, heartbeat_seconds=5) == "running"
-    assert st.get_job(jid)["chunks"] == before["chunks"]
+    assert st.get_job(jid)["chunks"] == after
     # a reduction chunk that was still running when a second copy of it completed the stage ends now: its
     # partial result goes to a file of its own kind, and it marks nothing in the case stage
     st.put_partial(jid, 0, {"part": "payload2"}, "reductions")
     done = st.finish_chunk(jid, 0, "reductions")
-    assert not done.last and st.get_job(jid)["chunks"] == before["chunks"]
+    assert not done.last and st.get_job(jid)["chunks"] == after
     assert st.get_partial(jid, 0, "cases") is None
-    for i, n in sent[3:]:                                   # the case tasks run and join as before
-        status = execute_chunk(st, jid, i, n, heartbeat_seconds=5)
+    for i, n, kind in sent:                           # the case tasks run and join as before
+        status = execute_chunk(st, jid, i, n, heartbeat_seconds=5, kind=kind)
     assert status == "succeeded" and [c["name"] for c in st.get_result(jid)["cases"]] == \
         [c["name"] for c in spec["cases"]]
     assert not list(st.results.glob(f"{jid}.*chunk*.json"))      # every partial result, of both kinds, gone

@@ -45,14 +45,14 @@ def run(st: Store, owner: str, spec: dict, *, parallel: bool) -> tuple[dict, dic
     the job's next stage) are run one after another as the worker's chunk task would (in the order sent),
     else it runs as one task. (result, record)."""
     jid = st.create_job(owner, spec)["id"]
-    sent: list[tuple[int, int]] = []
+    sent: list[tuple[int, int, str]] = []
 
-    def send(job_id: str, i: int, n: int) -> None:
-        sent.append((i, n))
+    def send(job_id: str, i: int, n: int, kind: str) -> None:
+        sent.append((i, n, kind))
     status = execute(st, jid, max_attempts=3, heartbeat_seconds=5, dispatch_chunk=send if parallel else None)
     while sent:
-        i, n = sent.pop(0)
-        status = execute_chunk(st, jid, i, n, heartbeat_seconds=5, dispatch_chunk=send)
+        i, n, kind = sent.pop(0)
+        status = execute_chunk(st, jid, i, n, heartbeat_seconds=5, dispatch_chunk=send, kind=kind)
     rec = st.get_job(jid)
     assert status == "succeeded" and rec["status"] == "succeeded", rec
     return st.get_result(jid), rec

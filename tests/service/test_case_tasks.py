@@ -55,9 +55,9 @@ def test_two_workers_reduce_then_split_the_cases_and_give_the_one_task_result(re
     # the last reduction done, the case tasks not recorded: its heartbeat stops, the sweeper requeues the job
     # and the new attempt records and sends them
     ("stage-ending", 0, dict(FREEFREE_STALE_AFTER_SECONDS=3, FREEFREE_SWEEP_SECONDS=1), 2),
-    # the case tasks recorded, their messages not sent: nobody beats for chunks that wait, so the sweeper
-    # sends them again once they waited past chunk_wait_seconds (not a new attempt)
-    ("stage-recorded", 0, dict(FREEFREE_CHUNK_WAIT_SECONDS=3, FREEFREE_SWEEP_SECONDS=1,
+    # the case tasks recorded, their messages not sent: the killed chunk's message comes back, finds the
+    # job in the case stage and sends its case tasks (long before the sweeper's chunk wait would)
+    ("stage-recorded", 0, dict(FREEFREE_CHUNK_WAIT_SECONDS=600, FREEFREE_SWEEP_SECONDS=1,
                                FREEFREE_STALE_AFTER_SECONDS=300), 1),
     # inside a case task (the third chunk claimed): its message comes back and runs again at once
     ("chunk-claimed", 2, dict(FREEFREE_STALE_AFTER_SECONDS=300), 1),
@@ -74,7 +74,9 @@ def test_a_worker_killed_between_the_stages(redis_env, database_url, tmp_path, l
         assert st.result_path(jid) is None
         _check(url, st, jid, one_task, log, attempts)
         if point == "stage-recorded":
-            assert f"job {jid}: its chunks waited past" in (tmp_path / "serve.log").read_text()
+            assert f"job {jid}: a chunk message of an ended stage; sending the cases chunks not started" in \
+                log.read_text()
+            assert "waited past" not in (tmp_path / "serve.log").read_text()
     finally:
         stop(serve)
         stop(worker)
