@@ -29,7 +29,7 @@ from pydantic import ValidationError
 
 from freefree.errors import InputError, SolverError
 from jobs import lifecycle
-from jobs.chunks import ChunkKind, Split, case_tasks_of, chunk_kind, split_of, stage_after
+from jobs.chunks import ChunkKind, Split, case_tasks_of, chunk_kind, chunks_waiting, split_of, stage_after
 from jobs.inputs import input_sha256, store_resolver
 from jobs.lifecycle import StartAction
 from jobs.reductions import KeptReductions, Reductions
@@ -432,11 +432,12 @@ ENDED_WITHOUT_RESULT = (JobStatus.CANCELLED.value, JobStatus.FAILED.value)
 def _message_of_an_ended_stage(store: Store, rec: dict, dispatch_chunk: Optional[DispatchChunk],
                                limits: Limits) -> str:
     """The job's status, after sending its current stage's chunks that never started (see
-    :func:`execute_chunk`; a running job only, and only with a queue to send them to)."""
+    :func:`execute_chunk`; a running job with such chunks only, and only with a queue to send them to: a
+    stage whose chunks have all started is left to them and their join)."""
+    if rec["status"] != JobStatus.RUNNING.value or dispatch_chunk is None or not chunks_waiting(rec):
+        return rec["status"]
     log.warning("job %s: a chunk message of an ended stage; sending the %s chunks not started", rec["id"],
                 chunk_kind(rec).value)
-    if rec["status"] != JobStatus.RUNNING.value or dispatch_chunk is None:
-        return rec["status"]
     spec, error = _classified(lambda: parse_spec(rec["spec"]), rec["id"])
     if error is not None:
         return rec["status"]

@@ -13,6 +13,7 @@ from pydantic import ValidationError
 
 from freefree.shapes import decode
 from jobs.chunks import cases_of_chunk
+from jobs import tables as t
 from jobs.execute import execute_chunk
 from schemas.spec import parse_spec
 from tests.jobs.test_reductions import run, same, stored_spec
@@ -129,6 +130,13 @@ def test_a_chunk_of_an_ended_stage_changes_nothing(store_factory, launcher, tmp_
     assert {**after, "dispatched_at": None} == {**before["chunks"], "dispatched_at": None}
     assert execute_chunk(st, jid, 2, 3, heartbeat_seconds=5) == "running"
     assert st.get_job(jid)["chunks"] == after
+    st.claim_chunk(jid, 0, "elsewhere/1", "elsewhere")          # both case tasks started (on live workers)
+    st.claim_chunk(jid, 1, "elsewhere/2", "elsewhere")
+    started = st.get_job(jid)["chunks"]
+    assert execute_chunk(st, jid, 0, 3, heartbeat_seconds=5, dispatch_chunk=send, kind="reductions") == "running"
+    assert len(sent) == 2 and st.get_job(jid)["chunks"] == started        # nothing sent, nothing changed
+    with st.db.writing() as conn:                                        # those workers are gone
+        conn.execute(t.chunks.delete().where(t.chunks.c.job_id == jid))
     # a reduction chunk that was still running when a second copy of it completed the stage ends now: its
     # partial result goes to a file of its own kind, and it marks nothing in the case stage
     st.put_partial(jid, 0, {"part": "payload2"}, "reductions")
