@@ -311,7 +311,7 @@ def _dispatch_chunks(store: Store, rec: dict, spec: Optional[JobSpec], split: Sp
 
 
 def _join_or_next_stage(store: Store, rec: dict, spec: JobSpec, n: int, dispatch_chunk: Optional[DispatchChunk],
-                  limits: Limits) -> str:
+                        limits: Limits) -> str:
     """Every one of the job's ``n`` chunks is done: send the chunks of its next stage
     (:func:`jobs.chunks.stage_after`; their partial results replace this stage's), or join. Without a
     ``dispatch_chunk`` (a caller with no queue) the join runs the rest of the job itself."""
@@ -399,7 +399,7 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         # done, started by a runner that may still be alive (a copy sent again while the first waited),
         # not a chunk of the job's current stage, or the job is no longer running
         return "unknown" if rec is None else rec["status"]
-    n, kind = int(rec["chunks"]["of"]), chunk_kind(rec)
+    n, stage = int(rec["chunks"]["of"]), chunk_kind(rec)
     if claim.retaken:
         log.warning("job %s chunk %d/%d: its earlier worker died; running it again", job_id, chunk + 1, n)
     stop = Heartbeat(store, job_id, heartbeat_seconds)
@@ -411,8 +411,8 @@ def execute_chunk(store: Store, job_id: str, chunk: int, n: int, *, heartbeat_se
         if error is not None:
             _drop_chunk_files(store, job_id)
             return _finish(store, job_id, None, error)
-        store.put_partial(job_id, chunk, part, kind.value)
-        done = store.finish_chunk(job_id, chunk, kind.value)
+        store.put_partial(job_id, chunk, part, stage.value)
+        done = store.finish_chunk(job_id, chunk, stage.value)
         if not done.last:
             if done.record is not None and done.record["status"] in ENDED_WITHOUT_RESULT:
                 _drop_chunk_files(store, job_id)
@@ -441,8 +441,8 @@ def _message_of_an_ended_stage(store: Store, rec: dict, dispatch_chunk: Optional
     spec, error = _classified(lambda: parse_spec(rec["spec"]), rec["id"])
     if error is not None:
         return rec["status"]
-    return _dispatch_chunks(store, rec, spec, Split(chunk_kind(rec), int(rec["chunks"]["of"])), dispatch_chunk,
-                            resend_started=False, limits=limits)
+    return _dispatch_chunks(store, rec, spec, _split(store, rec, spec), dispatch_chunk, resend_started=False,
+                            limits=limits)
 
 
 def _drop_chunk_files(store: Store, job_id: str) -> None:
