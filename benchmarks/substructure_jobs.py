@@ -104,8 +104,11 @@ def parts_reduced(spec_path: Path) -> list[str]:
 
 def in_process(spec_path: Path, threads: int) -> dict[str, float]:
     """Seconds of each part's reduction and of the analysis with every reduction given (this process, on
-    ``threads`` BLAS threads)."""
+    ``threads`` BLAS, MKL and OpenMP threads, as a worker pool process: MKL is loaded first, since a limit
+    applies only to the libraries loaded when it is set)."""
     from threadpoolctl import threadpool_limits
+    from freefree.factor import pardiso_available
+    pardiso_available()
     from jobs.inputs import input_sha256, local_resolver
     from jobs.runners import run_job
     from jobs.translate import part_hashes, reduce_job_part, reduction_key
