@@ -3,7 +3,9 @@
 1. The planar free-free beam of docs/method.md section 8 under a follower compression (K^g + K^cor), ERD point at
    s = 0, c-set at both ends, control on, 10 modes with their left modes (what a modal FRF needs), through
    freefree.analysis (the job code path): LAPACK ggev on the dense system (every pair: the solver before
-   the shift-invert path existed, the baseline) against Arnoldi (ARPACK) shift-invert on the sparse LU.
+   the shift-invert path existed, the baseline) against Arnoldi (ARPACK) shift-invert on the sparse LU, with
+   and without the refinement of the modes double precision leaves uncertain (freefree.refinement); every
+   solver's eigenvalues against the exact ones of the stored pencil (40-digit Newton).
 2. A free-free hex block compressed by follower pressures on its end faces (K + K^g + K^cor, nonsymmetric,
    benchmarks/models.py + freefree.builders.pressure), ``--modes`` modes: scipy's ``eigs(K, M, sigma)`` on the
    untransformed model (the baseline) against freefree's job path (Arnoldi, and block Krylov-Schur), and the
@@ -60,13 +62,14 @@ def beam(n_elements: int) -> None:
     em = follower_case(n_elements)
     case = CaseSpec("follower", ["follower", "follower_correction"], True)
     t_new, r_new = timed_case(em, case, EigenSettings(n_modes=10))
+    t_plain, r_plain = timed_case(em, case, EigenSettings(n_modes=10, refine=False))
     ggev_max = eigen.GGEV_MAX
-    eigen.GGEV_MAX = 10 ** 9                      # every pair by ggev: the path before shift-invert
+    eigen.GGEV_MAX = 10 ** 9                      # every pair by ggev, unrefined: the path before shift-invert
     try:
-        t_old, r_old = timed_case(em, case, EigenSettings(n_modes=10))
+        t_old, r_old = timed_case(em, case, EigenSettings(n_modes=10, refine=False))
     finally:
         eigen.GGEV_MAX = ggev_max
-    a, b = r_new.solution, r_old.solution
+    a, p, b = r_new.solution, r_plain.solution, r_old.solution
     diff = np.abs(a.eigenvalues[2:] - b.eigenvalues[2:]) / np.abs(b.eigenvalues[2:])
     K = r_new.stiffness
 
@@ -75,37 +78,28 @@ def beam(n_elements: int) -> None:
         R = K.matvec(V) - em.M.matvec(V) * sol.eigenvalues
         return float(np.max(np.linalg.norm(R, axis=0)[2:] / np.linalg.norm(K.matvec(V), axis=0)[2:]))
 
+    refinement = a.solver.get("refinement", {})
     print(f"\nfollower beam, {em.model.dofs.size} DOF, 10 modes with left modes, control")
     print("| solver | seconds | x faster | max relative residual ||K x - lambda M x|| / ||K x|| |")
     print("|---|---|---|---|")
     print(f"| LAPACK ggev, every pair (baseline) | {t_old:.2f} | 1.0 | {residual(b):.1e} |")
-    print(f"| shift-invert, Arnoldi on the sparse LU ({a.solver['backend']}) | {t_new:.3f} | "
+    print(f"| **freefree as installed**: shift-invert, Arnoldi on the sparse LU ({a.solver['backend']}), "
+          f"{refinement.get('refined', 0)} modes refined ({refinement.get('seconds', 0.0):.3f} s) | {t_new:.3f} | "
           f"{t_old / t_new:.0f} | {residual(a):.1e} |")
+    print(f"| the same without the refinement | {t_plain:.3f} | {t_old / t_plain:.0f} | {residual(p):.1e} |")
+    print(f"refinement: {refinement}")
     print(f"eigenvalues (elastic) against ggev: max relative difference {diff.max():.1e}; modes 3-10 differ by "
           f"{', '.join(f'{d:.0e}' for d in diff)}")
-    # a second dense reference, better conditioned than ggev on this pencil: LAPACK geev (balanced) of the
-    # dense shift-inverted matrix (K - sigma M)^-1 M, nu = 1 / (lambda - sigma)
-    import scipy.linalg as la
-    sigma = a.solver["shift"]
-    Kd, Md = K.to_dense(), em.M.to_dense()
-    nu = la.eigvals(la.solve(Kd - sigma * Md, Md))
-    ref = sigma + 1.0 / nu[np.argsort(-np.abs(nu))][:10]
-    ref = ref[np.lexsort((ref.imag, ref.real))]
-    d2 = np.abs(a.eigenvalues[2:] - ref[2:]) / np.abs(ref[2:])
-    print(f"eigenvalues (elastic) against geev of the dense (K - sigma M)^-1 M: max relative difference "
-          f"{d2.max():.1e}")
     # the exact eigenvalues of the stored pencil (freefree.validation.refined_eigen: Newton from ggev's pairs,
-    # residuals in 40-digit arithmetic), by which both double-precision solvers are judged
+    # residuals in 40-digit arithmetic), by which every solver is judged
     from freefree.validation.refined_eigen import refined_eigenpair
+    Kd, Md = K.to_dense(), em.M.to_dense()
     exact = np.array([complex(refined_eigenpair(Kd, Md, b.eigenvalues[i], b.vectors[:, i]).eigenvalue)
                       for i in range(2, 10)])
-    err_new = np.abs(a.eigenvalues[2:] - exact) / np.abs(exact)
-    err_old = np.abs(b.eigenvalues[2:] - exact) / np.abs(exact)
     print("eigenvalues (elastic) against the exact ones of the stored pencil (40-digit Newton refinement):")
-    print(f"  shift-invert: max relative error {err_new.max():.1e} (modes 3-10: "
-          f"{', '.join(f'{e:.0e}' for e in err_new)})")
-    print(f"  ggev:         max relative error {err_old.max():.1e} (modes 3-10: "
-          f"{', '.join(f'{e:.0e}' for e in err_old)})")
+    for name, sol in (("freefree as installed", a), ("without the refinement", p), ("ggev", b)):
+        err = np.abs(sol.eigenvalues[2:] - exact) / np.abs(exact)
+        print(f"  {name}: max relative error {err.max():.1e} (modes 3-10: {', '.join(f'{e:.0e}' for e in err)})")
 
 
 def block(n_dof: int, modes: int) -> None:

@@ -74,6 +74,7 @@ class EigenSettings:
     algorithm: str = "auto"         # auto | block (block Krylov-Schur) | arpack (eigsh); see eigen.KrylovSettings
     block_size: int | None = None   # vectors per pass over the factor (None: from n_modes)
     threads: int | None = None      # BLAS/MKL threads during the solve (None: all; the Krylov loop keeps OpenBLAS on 1)
+    refine: bool = True             # nonsymmetric cases: refine the modes double precision leaves uncertain (freefree.refinement)
 
 
 @dataclass
@@ -318,7 +319,7 @@ def analyse_case(erd_model: ErdModel, case: CaseSpec, eigen: EigenSettings) -> C
                        shift_hz=eigen.shift_hz, method=eigen.method, backend=eigen.backend, tol=eigen.tol,
                        operator=operator, left_vectors=eigen.left_vectors, algorithm=eigen.algorithm,
                        block=eigen.block_size, threads=eigen.threads, ordering=erd_model.fill_ordering,
-                       null_vectors=rigid)
+                       null_vectors=rigid, refine=eigen.refine)
     # the shifted factor (one more per shift retry), plus a direct one of K_mm unless phi_mr came from it
     shifted = 0 if sol.solver.get("method") in ("dense", "dense-general") else \
         1 + int(sol.solver.get("shift_retries", 0))

@@ -40,6 +40,7 @@ from .erd import Bordered
 from .errors import InputError, SolverError
 from .factor import FillOrdering, check_memory, choose_backend
 from .krylov import RitzPairs, arnoldi_pairs, block_krylov_schur
+from .refinement import refined_modes
 from .shift_invert import BorderedShiftInvert, mass_scaling, purified
 from .threads import sequential_openblas
 
@@ -365,6 +366,19 @@ def _general_pairs(solve, M: Bordered, d: np.ndarray, want: int, settings: "Kryl
     return pairs
 
 
+def _refined(K: Bordered, M: Bordered, sol: EigenSolution, backend: str, ordering: FillOrdering | None
+             ) -> EigenSolution:
+    """``sol`` with the modes whose eigenvalue double precision leaves uncertain refined by Newton's method
+    with extended-precision residuals (:func:`freefree.refinement.refined_modes`), the left modes
+    bi-orthonormalised again on the refined right ones; what was done in ``solver["refinement"]``."""
+    lam, V, record = refined_modes(K, M, sol.eigenvalues, sol.vectors, backend=backend, ordering=ordering)
+    sol.solver["refinement"] = record.to_dict()
+    if not record.refined:
+        return sol
+    left = None if sol.left_vectors is None else _biorthonormal_left(sol.left_vectors, M.matvec(V), sol.solver)
+    return EigenSolution(lam, V, sol.solver, left)
+
+
 def vectors_independent(V: np.ndarray, max_condition: float = 1e10) -> bool:
     """Whether the columns of V, each scaled to unit length, are linearly independent: their condition
     number sigma_max / sigma_min at most ``max_condition`` (distinct eigenvectors are; a vector returned
@@ -425,7 +439,8 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                  ncv: int | None = None, dense_max: int = DENSE_MAX, threads: int | None = 1,
                  max_tries: int = 8, operator: BorderedShiftInvert | None = None,
                  left_vectors: bool = True, algorithm: str = "auto", block: int | None = None,
-                 ordering: FillOrdering | None = None, null_vectors: np.ndarray | None = None) -> EigenSolution:
+                 ordering: FillOrdering | None = None, null_vectors: np.ndarray | None = None,
+                 refine: bool = True) -> EigenSolution:
     """The ``n_modes`` lowest modes of the ERD system (K, M).
 
     ``lambda_rr`` (Rayleigh-Ritz eigenvalues of the rigid subspace) or ``shift`` set sigma; ``method`` is
@@ -439,6 +454,9 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
     (:mod:`freefree.deflation`; ignored when they are not null vectors to round-off).
     ``algorithm``: "auto" or "arpack" (ARPACK: eigsh, or eigs for a nonsymmetric pencil, one vector per
     pass) or "block" (block Krylov-Schur, ``block`` vectors per pass), see :class:`KrylovSettings`.
+    ``refine``: a nonsymmetric K's modes whose eigenvalue double precision leaves uncertain (about
+    eps lambda_max / lambda_i above 1e-9) are refined by Newton's method with extended-precision residuals
+    (:mod:`freefree.refinement`; ggev's only up to GGEV_MAX DOF).
 
     A nonsymmetric K (follower prestress) is solved by shift-invert on one LU (sparse, or dense with
     method "dense"), or by LAPACK ggev when the system is small or most of its modes are asked for.
@@ -459,12 +477,17 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
     sigma = initial_shift(lambda_rr, shift_hz) if shift is None else float(shift)
     if not symmetric:
         with threadpool_limits(limits=threads):
-            if uses_ggev(n, n_modes):
+            ggev = uses_ggev(n, n_modes)
+            if ggev:
+                name = "dense"
                 sol = _dense_general(K, M, n_modes, left=left_vectors)
             else:
                 name = "dense" if uses_dense(n, n_modes, method, dense_max) else choose_backend(backend)
                 sol = _general_shift_invert(K, M, n_modes, sigma, name, tol, left_vectors, settings, max_tries,
                                             operator)
+            if refine and (not ggev or n <= GGEV_MAX):      # not every mode of a large ggev solve
+                sol = _refined(K, M, sol, name, ordering)
+            if not ggev:
                 sol.solver["max_relative_residual"] = checked_residual(relative_residual(
                     K, M.matvec(sol.vectors), sol.eigenvalues, sol.vectors, sol.solver["shift"]))
         sol.solver["seconds"] = time.perf_counter() - t0

@@ -29,10 +29,14 @@ class BorderedShiftInvert:
     ``symmetric=False`` an LU of the nonsymmetric A_mm, whose transposed solves give A^-T as well:
 
         A' = [[A_rr', A_mr'], [A_rm', A_mm']],   Z_t = A_mm^-T A_rm',   S_t = A_rr' - A_mr' Z_t = S'
+
+    ``at_eigenvalue``: sigma is (close to) an eigenvalue on purpose (the chord matrix of
+    :mod:`freefree.refinement`), so S is inverted however ill-conditioned, refused only when exactly
+    singular; otherwise a numerically singular S is refused (the solvers move the shift).
     """
 
     def __init__(self, K: Bordered, M: Bordered, sigma: float, backend: str, _reuse=None,
-                 symmetric: bool = True, ordering: FillOrdering | None = None):
+                 symmetric: bool = True, ordering: FillOrdering | None = None, at_eigenvalue: bool = False):
         self.sigma = sigma
         self.symmetric = symmetric
         self.A_rm = K.rm - sigma * M.rm
@@ -56,9 +60,12 @@ class BorderedShiftInvert:
             singular = np.min(np.abs(w), initial=np.inf) == 0
         else:
             singular = self.R and np.linalg.matrix_rank(self.S) < self.R
-        if singular:
+        if singular and not at_eigenvalue:
             raise SolverError("K - sigma M is singular at the shift")
-        self.S_inv = np.linalg.inv(self.S)
+        try:
+            self.S_inv = np.linalg.inv(self.S)
+        except np.linalg.LinAlgError:
+            raise SolverError("K - sigma M is singular at the shift") from None
         self._Z_t = None
         self.n_solves = 0           # right-hand sides solved (vectors, not blocks)
         self.n_passes = 0           # passes over the factor (one per block of right-hand sides)

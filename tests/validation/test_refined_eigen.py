@@ -47,21 +47,30 @@ def test_a_multiple_eigenvalue_is_refused():
 
 
 def test_follower_beam_eigenvalues_against_the_exact_ones(monkeypatch):
-    """202 DOF: the shift-invert (sparse LU, Arnoldi) eigenvalues of the elastic modes equal the exact
-    eigenvalues of the stored pencil (refined from ggev's pairs, an independent start) to 1e-8, closer than
-    ggev's own; at 2,002 DOF (benchmarks/nonsymmetric_eigen.py) double precision guarantees the lowest
-    elastic eigenvalue only to about 2e-3 (eps lambda_max / lambda_3), and freefree's is 4e-6 off."""
+    """202 DOF, double precision alone (no refinement): the shift-invert (sparse LU, Arnoldi) eigenvalues of
+    the elastic modes equal the exact eigenvalues of the stored pencil (refined from ggev's pairs, an
+    independent start) to 1e-8, closer than ggev's own; at 2,002 DOF double precision guarantees the lowest
+    elastic eigenvalue only to about 2e-3 (eps lambda_max / lambda_3), and freefree's is 4e-6 off there
+    before its own refinement (tests/core/test_refinement.py). With that refinement both solvers' are
+    within 1e-12 of the exact ones here."""
     em = follower_beam(100)
-    sol = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method="lanczos")).solution
-    assert sol.solver["method"] == "shift-invert-general"
+    plain = EigenSettings(n_modes=10, method="lanczos", refine=False)
+    sol = analyse_case(em, FOLLOWER, plain).solution
+    assert sol.solver["method"] == "shift-invert-general" and "refinement" not in sol.solver
+    refined = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method="lanczos")).solution
     monkeypatch.setattr(eigen, "GGEV_MAX", 10 ** 9)
-    r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10))
+    r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, refine=False))
     ref, K = r.solution, r.stiffness
     assert ref.solver["method"] == "dense-general"
+    ggev_refined = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10)).solution
     Kd, Md = K.to_dense(), em.M.to_dense()
     pairs = [refined_eigenpair(Kd, Md, ref.eigenvalues[i], ref.vectors[:, i]) for i in range(2, 10)]
     assert max(p.residual for p in pairs) < 1e-30
     exact = np.array([complex(p.eigenvalue) for p in pairs])
-    err = np.abs(sol.eigenvalues[2:] - exact) / np.abs(exact)
-    err_ggev = np.abs(ref.eigenvalues[2:] - exact) / np.abs(exact)
-    assert err.max() < 1e-8 and err.max() < err_ggev.max()
+
+    def error(s):
+        return np.abs(s.eigenvalues[2:] - exact) / np.abs(exact)
+
+    assert error(sol).max() < 1e-8 and error(sol).max() < error(ref).max()
+    assert error(refined).max() < 1e-12 and error(ggev_refined).max() < 1e-12
+    assert refined.solver["refinement"]["refined"] == 8 == ggev_refined.solver["refinement"]["refined"]
