@@ -139,6 +139,9 @@ def block(n_dof: int, modes: int) -> None:
     print(f"| freefree, the same model's symmetric case (K + K^g) | {t_sym:.2f} | {t_sp / t_sym:.2f} |")
     print(f"follower / symmetric time: {t_ff / t_sym:.2f}; elastic eigenvalues against eigs: max relative "
           f"difference {diff:.1e} (block Krylov-Schur {diff_blk:.1e})")
+    rec = r_ff["solver"].get("refinement", {})
+    print(f"refinement: {rec.get('refined', 0)} modes refined (largest bound eps kappa_i {rec.get('largest_bound', 0):.0e}"
+          f" against the threshold {rec.get('threshold', 0):.0e})")
 
 
 def main(argv=None) -> int:

@@ -366,12 +366,14 @@ def _general_pairs(solve, M: Bordered, d: np.ndarray, want: int, settings: "Kryl
     return pairs
 
 
-def _refined(K: Bordered, M: Bordered, sol: EigenSolution, backend: str, ordering: FillOrdering | None
-             ) -> EigenSolution:
+def _refined(K: Bordered, M: Bordered, sol: EigenSolution, backend: str, ordering: FillOrdering | None,
+             budget_seconds: float) -> EigenSolution:
     """``sol`` with the modes whose eigenvalue double precision leaves uncertain refined by Newton's method
-    with extended-precision residuals (:func:`freefree.refinement.refined_modes`), the left modes
-    bi-orthonormalised again on the refined right ones; what was done in ``solver["refinement"]``."""
-    lam, V, record = refined_modes(K, M, sol.eigenvalues, sol.vectors, backend=backend, ordering=ordering)
+    with extended-precision residuals (:func:`freefree.refinement.refined_modes`, for at most
+    ``budget_seconds``), the left modes bi-orthonormalised again on the refined right ones; what was done in
+    ``solver["refinement"]``."""
+    lam, V, record = refined_modes(K, M, sol.eigenvalues, sol.vectors, backend=backend, ordering=ordering,
+                                   budget_seconds=budget_seconds)
     sol.solver["refinement"] = record.to_dict()
     if not record.refined:
         return sol
@@ -486,7 +488,7 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                 sol = _general_shift_invert(K, M, n_modes, sigma, name, tol, left_vectors, settings, max_tries,
                                             operator)
             if refine and (not ggev or n <= GGEV_MAX):      # not every mode of a large ggev solve
-                sol = _refined(K, M, sol, name, ordering)
+                sol = _refined(K, M, sol, name, ordering, budget_seconds=max(1.0, time.perf_counter() - t0))
             if not ggev:
                 sol.solver["max_relative_residual"] = checked_residual(relative_residual(
                     K, M.matvec(sol.vectors), sol.eigenvalues, sol.vectors, sol.solver["shift"]))

@@ -33,7 +33,9 @@ Not refined: complex eigenvalues (flutter; they keep the solver's values), rigid
 :data:`RIGID_RATIO` of the largest, where a relative error means nothing), and members of a cluster
 (relative gap below :data:`CLUSTER_GAP`: J is singular at a multiple eigenvalue). A mode whose iteration
 does not settle, or moves further than double precision can be off (100 times its bound, at most
-:data:`MAX_CHANGE`), keeps its solver's pair. Where numpy's longdouble is plain double (Windows, Apple
+:data:`MAX_CHANGE`), keeps its solver's pair; so do the modes left when the time budget (in a job, as long as
+the solve itself took, at least a second) is spent, since each mode refined factorizes a matrix of the
+system's size. Where numpy's longdouble is plain double (Windows, Apple
 silicon), nothing is refined and the record says so.
 
 >>> import numpy as np
@@ -154,13 +156,46 @@ def _newton(Kx, Mx, op: BorderedShiftInvert, M: Bordered, lam0: float, x0: np.nd
     return float(lam), np.asarray(x, dtype=float), step, bool(converged and np.isfinite(float(lam)))
 
 
+@dataclass
+class _Pencil:
+    """K and M, and their whole matrices in extended precision (made at the first mode refined)."""
+
+    K: Bordered
+    M: Bordered
+    backend: str
+    ordering: FillOrdering | None
+    Kx: object = None
+    Mx: object = None
+
+    def extended(self):
+        if self.Kx is None:
+            self.Kx, self.Mx = self.K.whole().astype(EXTENDED), self.M.whole().astype(EXTENDED)
+        return self.Kx, self.Mx
+
+
+def _refined_pair(pencil: _Pencil, lam0: float, x0: np.ndarray, bound: float
+                  ) -> tuple[float, np.ndarray, int] | str:
+    """Mode (lam0, x0) refined (its eigenvalue, mode and the steps), or why it is kept as it is."""
+    try:
+        op = BorderedShiftInvert(pencil.K, pencil.M, lam0, chord_backend(pencil.backend), symmetric=False,
+                                 ordering=pencil.ordering, at_eigenvalue=True)
+        new, x, steps, converged = _newton(*pencil.extended(), op, pencil.M, lam0, x0)
+    except (SolverError, MemoryError):
+        return "chord system singular or too large"
+    change = abs(new - lam0) / abs(lam0)
+    if not converged or change > min(max(100.0 * bound, 1e-6), MAX_CHANGE):
+        return "not converged"             # or moved further than double precision can be off
+    return new, x, steps
+
+
 def refined_modes(K: Bordered, M: Bordered, lam: np.ndarray, X: np.ndarray, *, backend: str,
-                  ordering: FillOrdering | None = None, above: float = REFINE_ABOVE
-                  ) -> tuple[np.ndarray, np.ndarray, RefinementRecord]:
+                  ordering: FillOrdering | None = None, above: float = REFINE_ABOVE,
+                  budget_seconds: float = np.inf) -> tuple[np.ndarray, np.ndarray, RefinementRecord]:
     """The eigenvalues and modes (columns of X, scaled as given: x^H M x kept) with each mode whose bound (1)
     exceeds ``above`` refined (module docstring), and the record of what was done. ``backend``: the
-    factorization of K - lambda_0 M (:func:`freefree.factor.factorize`); ``ordering``: a fill ordering it
-    may reuse."""
+    factorization of the solve (:func:`chord_backend` picks the chord matrices'); ``ordering``: a fill
+    ordering they may reuse. The modes are taken by decreasing bound, and once ``budget_seconds`` are spent
+    (each one factorizes a matrix of the system's size) the rest keep the solver's pairs."""
     t0 = time.perf_counter()
     lam = np.array(lam, dtype=complex)
     X = np.array(X, dtype=complex)
@@ -173,32 +208,24 @@ def refined_modes(K: Bordered, M: Bordered, lam: np.ndarray, X: np.ndarray, *, b
     bounds = error_bounds(K, M, lam, X)
     finite = bounds[np.isfinite(bounds) & (np.abs(lam) > RIGID_RATIO * np.max(np.abs(lam)))]
     rec.largest_bound = float(np.max(finite, initial=0.0))
-    Kx = Mx = None
-    for i in np.flatnonzero(bounds > above):
+    pencil = _Pencil(K, M, backend, ordering)
+    candidates = [int(i) for i in np.argsort(-bounds) if bounds[i] > above]
+    for i in candidates:
         rec.candidates += 1
         reason = _why_not(i, lam, X[:, i])
-        if reason is None:
-            if Kx is None:
-                Kx, Mx = K.whole().astype(EXTENDED), M.whole().astype(EXTENDED)
-            x0 = _real_mode(X[:, i])
-            try:
-                op = BorderedShiftInvert(K, M, float(lam[i].real), chord_backend(backend), symmetric=False,
-                                         ordering=ordering, at_eigenvalue=True)
-                new, x, steps, converged = _newton(Kx, Mx, op, M, float(lam[i].real), x0)
-            except SolverError:
-                reason = "chord system singular"
-            else:
-                change = abs(new - lam[i].real) / abs(lam[i].real)
-                if not converged or change > min(max(100.0 * bounds[i], 1e-6), MAX_CHANGE):
-                    reason = "not converged"       # or moved further than double precision can be off
-        if reason is not None:
-            rec.skipped[reason] = rec.skipped.get(reason, 0) + 1
+        if reason is None and time.perf_counter() - t0 > budget_seconds:
+            reason = "time budget spent"
+        got = reason if reason is not None else _refined_pair(pencil, float(lam[i].real), _real_mode(X[:, i]),
+                                                             float(bounds[i]))
+        if isinstance(got, str):
+            rec.skipped[got] = rec.skipped.get(got, 0) + 1
             continue
+        new, x, steps = got
         scale = np.sqrt(abs(np.vdot(X[:, i], M.matvec(X[:, i]))) / abs(x @ M.matvec(x)))
+        rec.largest_change = max(rec.largest_change, abs(new - lam[i].real) / abs(lam[i].real))
         lam[i], X[:, i] = new, x * scale
         rec.refined += 1
         rec.steps.append(steps)
-        rec.largest_change = max(rec.largest_change, float(change))
     rec.seconds = time.perf_counter() - t0
     return lam, X, rec
 

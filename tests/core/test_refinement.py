@@ -75,6 +75,18 @@ def test_a_start_that_does_not_converge_is_kept():
 
 
 @needs_extended
+def test_a_spent_time_budget_leaves_the_rest_as_they_are():
+    """Each mode refined factorizes a matrix of the system's size: with the budget spent before the first,
+    every candidate keeps the solver's pair, counted as such."""
+    K, M = similar_to_diagonal([3, 7, 10 ** 10, 5 * 10 ** 9])
+    w, V = np.linalg.eig(K.to_dense())
+    order = np.argsort(w.real)[:2]
+    lam, X, rec = refined_modes(K, M, w[order], V[:, order], backend="superlu", budget_seconds=0.0)
+    assert rec.refined == 0 and rec.skipped == {"time budget spent": 2}
+    np.testing.assert_array_equal(lam, w[order])
+
+
+@needs_extended
 def test_what_is_not_refined_keeps_the_solvers_pair():
     """A rigid-body zero, a double eigenvalue and a complex pair are left as given, each with its reason."""
     c = 2.0
@@ -134,9 +146,10 @@ def test_the_2002_dof_follower_beam_to_the_exact_eigenvalues():
 def test_a_modal_frf_on_refined_modes_equals_the_one_on_plain_modes():
     """Refinement moves eigenvalues within double precision's uncertainty only: on a beam where the bound
     (1) exceeds the threshold, the modal FRF of a follower case on the refined modes (and their
-    re-bi-orthonormalised left modes) equals the one on the solver's own to 1e-6; with residual vectors, whose
-    M-orthogonalisation against the modes amplifies any change of them, both stay as close to the direct
-    solve as before (measured: 1.7e-3 and 1.6e-3)."""
+    re-bi-orthonormalised left modes) equals the one on the solver's own to 1e-6; with the residual
+    flexibility (the static solve less the kept modes' static part, r = (K - sigma M)^-1 F - Phi p /
+    (lambda - sigma): a small difference of large terms, which magnifies any change of the modes), both
+    stay as close to the direct solve as before (measured: 1.7e-3 and 1.6e-3)."""
     from dataclasses import replace
     em = follower_beam(300)
     settings = FrfSettings(frequencies={"start": 5.0, "stop": 800.0, "count": 60}, excitation=[{"dof": [301, 2]}],
