@@ -61,6 +61,8 @@ def beam(n_elements: int) -> None:
     from freefree.analysis import CaseSpec, EigenSettings
     em = follower_case(n_elements)
     case = CaseSpec("follower", ["follower", "follower_correction"], True)
+    # a smaller beam first (imports, first calls of each library), so that no row pays for them
+    timed_case(follower_case(max(n_elements // 4, 30)), case, EigenSettings(n_modes=10))
     t_new, r_new = timed_case(em, case, EigenSettings(n_modes=10))
     t_plain, r_plain = timed_case(em, case, EigenSettings(n_modes=10, refine=False))
     ggev_max = eigen.GGEV_MAX

@@ -369,10 +369,11 @@ def _general_pairs(solve, M: Bordered, d: np.ndarray, want: int, settings: "Kryl
 def _refined(K: Bordered, M: Bordered, sol: EigenSolution, backend: str, ordering: FillOrdering | None,
              budget_seconds: float) -> EigenSolution:
     """``sol`` with the modes whose eigenvalue double precision leaves uncertain refined by Newton's method
-    with extended-precision residuals (:func:`freefree.refinement.refined_modes`, for at most
-    ``budget_seconds``), the left modes bi-orthonormalised again on the refined right ones; what was done in
-    ``solver["refinement"]``."""
+    with extended-precision residuals (:func:`freefree.refinement.refined_modes`,
+    a mode started only while it fits in ``budget_seconds``), the left modes bi-orthonormalised again on the
+    refined right ones; what was done in ``solver["refinement"]``."""
     lam, V, record = refined_modes(K, M, sol.eigenvalues, sol.vectors, backend=backend, ordering=ordering,
+                                   factor_nnz=int(sol.solver.get("factor_nnz") or 0),
                                    budget_seconds=budget_seconds)
     sol.solver["refinement"] = record.to_dict()
     if not record.refined:

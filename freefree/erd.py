@@ -217,21 +217,14 @@ class Bordered:
         R = self.n_r
         x = np.ascontiguousarray(x)
         if x.ndim == 1 and self.is_sparse:
-            return self.whole() @ x
+            if self._whole is None:
+                self._whole = sp.bmat([[sp.csr_matrix(self.rr), sp.csr_matrix(self.rm)],
+                                       [sp.csr_matrix(self.mr), self.mm]], format="csr")
+            return self._whole @ x
         xr, xm = x[:R], x[R:]
         top = self.rr @ xr + self.rm @ xm
         bottom = self.mr @ xr + self.mm @ xm
         return np.concatenate([np.asarray(top), np.asarray(bottom)])
-
-    def whole(self) -> "sp.csr_matrix | np.ndarray":
-        """The whole matrix in one piece: a CSR matrix (built once, kept) when the m-block is sparse, else
-        a dense array."""
-        if not self.is_sparse:
-            return self.to_dense()
-        if self._whole is None:
-            self._whole = sp.bmat([[sp.csr_matrix(self.rr), sp.csr_matrix(self.rm)],
-                                   [sp.csr_matrix(self.mr), self.mm]], format="csr")
-        return self._whole
 
     def to_dense(self) -> np.ndarray:
         mm = self.mm.toarray() if sp.issparse(self.mm) else np.asarray(self.mm)

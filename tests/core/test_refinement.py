@@ -40,8 +40,9 @@ def similar_to_diagonal(d) -> tuple[Bordered, Bordered]:
 @needs_extended
 def test_a_stiff_pencil_to_its_exact_eigenvalues():
     """Eigenvalues exactly 3, 7, 1e10 and 5e9 (:func:`similar_to_diagonal`): LAPACK's geev leaves the two
-    lowest about 1e-6 off, as the bound (1) says it may; refined, both are within 1e-9 of the exact ones,
-    the modes keep their scale (x^H M x), and their residual drops."""
+    lowest about 1e-6 off, as the bound (1) says it may; refined, both are within the bound with the
+    extended precision's eps (4e-9 here) of the exact ones and a thousand times closer than before, the
+    modes keep their scale (x^H M x), and their residual drops."""
     K, M = similar_to_diagonal([3, 7, 10 ** 10, 5 * 10 ** 9])
     w, V = np.linalg.eig(K.to_dense())
     order = np.argsort(w.real)[:2]
@@ -51,7 +52,7 @@ def test_a_stiff_pencil_to_its_exact_eigenvalues():
     assert np.all(bounds > 1e-6) and np.all(err0 < 10 * bounds) and err0.max() > 1e-7
     lam, X, rec = refined_modes(K, M, lam0, X0, backend="superlu")
     err = np.abs(lam - [3, 7]) / [3, 7]
-    assert err.max() < 1e-9 and np.all(err < 1e-3 * err0)
+    assert err.max() < rec.largest_bound_refined < 1e-8 and np.all(err < 1e-3 * err0)
     assert rec.refined == 2 and rec.skipped == {} and max(rec.steps) <= refinement.MAX_STEPS
     np.testing.assert_allclose(np.einsum("ij,ij->j", X.conj(), M.matvec(X)).real,
                                np.einsum("ij,ij->j", X0.conj(), M.matvec(X0)).real, rtol=1e-12)
@@ -112,6 +113,7 @@ def test_without_an_extended_type_nothing_changes(monkeypatch):
     lam0, X0 = np.array([3.0 + 1e-6]), np.array([[0.0], [1.0], [0.0]])
     lam, X, rec = refined_modes(K, M, lam0, X0, backend="superlu", above=0.0)
     np.testing.assert_array_equal(lam, lam0)
+    np.testing.assert_array_equal(X, X0)
     assert rec.refined == 0 and rec.precision.startswith("none")
 
 
@@ -171,6 +173,7 @@ def test_a_modal_frf_on_refined_modes_equals_the_one_on_plain_modes():
         assert np.abs(curve(case, with_rv) - direct).max() < 5e-3 * np.abs(direct).max()
 
 
+@needs_extended
 def test_a_well_conditioned_follower_case_is_not_refined():
     """The follower hex block: every elastic bound (1) is below the threshold, so nothing is factorized again."""
     from tests.core.test_eigen_general import follower_block
@@ -179,4 +182,37 @@ def test_a_well_conditioned_follower_case_is_not_refined():
     r = analyse_case(em, CaseSpec("follower", ["follower", "follower_correction"], False),
                      EigenSettings(n_modes=12, method="lanczos", left_vectors=False))
     rec = r["solver"]["refinement"]
+    assert 0 < rec["largest_bound"] < rec["threshold"]
     assert rec["refined"] == 0 and set(rec["skipped"]) <= {"rigid-body mode"}
+
+
+@needs_extended
+def test_a_chord_factorization_that_fails_keeps_the_pair(monkeypatch):
+    """Where the chord matrix cannot be factorized (too large, singular), the mode keeps the solver's pair."""
+    from freefree.errors import SolverError
+
+    def refuse(self, lam0):
+        raise SolverError("too large")
+
+    monkeypatch.setattr(refinement._Pencil, "chord", refuse)
+    K, M = similar_to_diagonal([3, 7, 10 ** 10, 5 * 10 ** 9])
+    w, V = np.linalg.eig(K.to_dense())
+    order = np.argsort(w.real)[:2]
+    lam, X, rec = refined_modes(K, M, w[order], V[:, order], backend="superlu")
+    assert rec.refined == 0 and rec.skipped == {"chord factorization failed": 2}
+    np.testing.assert_array_equal(lam, w[order])
+
+
+@needs_extended
+def test_the_beam_falls_back_to_superlu_where_pardiso_perturbs_a_pivot():
+    """On the 300-element follower beam PARDISO perturbs a pivot of K - lambda_0 M at an eigenvalue, and the
+    chord matrices are SuperLU's; the refined eigenvalues keep their order."""
+    from freefree.factor import pardiso_available
+    if not pardiso_available():
+        pytest.skip("PARDISO is not installed")
+    em = follower_beam(300)
+    s = analyse_case(em, FOLLOWER, EigenSettings(n_modes=12, method="lanczos", backend="pardiso")).solution
+    rec = s.solver["refinement"]
+    assert rec["refined"] >= 5 and "chord factorization failed" not in rec["skipped"]
+    assert np.all(np.diff(s.eigenvalues.real) >= 0)
+    assert 0 < rec["largest_bound_refined"] < rec["largest_bound"] * 1e-3
