@@ -132,8 +132,7 @@ def _why_not(i: int, lam: np.ndarray, x: np.ndarray) -> str | None:
         return "complex eigenvalue"
     if _relative_gap(lam, i) <= CLUSTER_GAP:
         return "repeated or clustered eigenvalue"
-    k = int(np.argmax(np.abs(x)))
-    xr = x * (np.conj(x[k]) / abs(x[k]))
+    xr = _dephased(x)
     if np.linalg.norm(np.imag(xr)) > 1e-8 * np.linalg.norm(xr):
         return "complex mode of a real eigenvalue"
     return None
@@ -145,10 +144,15 @@ def _relative_gap(lam: np.ndarray, i: int) -> float:
     return float(np.min(np.abs(others - lam[i]))) / abs(lam[i]) if others.size else np.inf
 
 
-def _real_mode(x: np.ndarray) -> np.ndarray:
-    """A real eigenvector's column as real numbers (its phase taken off at its largest entry)."""
+def _dephased(x: np.ndarray) -> np.ndarray:
+    """The column x with its phase taken off at its largest entry (real there)."""
     k = int(np.argmax(np.abs(x)))
-    return np.real(x * (np.conj(x[k]) / abs(x[k])))
+    return x * (np.conj(x[k]) / abs(x[k]))
+
+
+def _real_mode(x: np.ndarray) -> np.ndarray:
+    """A real eigenvector's column as real numbers."""
+    return np.real(_dephased(x))
 
 
 @dataclass
