@@ -10,7 +10,7 @@
    benchmarks/models.py + freefree.builders.pressure), ``--modes`` modes: scipy's ``eigs(K, M, sigma)`` on the
    untransformed model (the baseline) against freefree's job path (Arnoldi, and block Krylov-Schur), and the
    same model's symmetric case (K + K^g, dead load) through freefree, to show what the follower correction
-   costs.
+   costs, and the follower case on the factorization of an install without PARDISO (SuperLU).
 
 Each pair is measured in the same run, one after the other.
 
@@ -117,6 +117,8 @@ def block(n_dof: int, modes: int) -> None:
     t_blk, r_blk = timed_case(em, follower, EigenSettings(n_modes=modes, method="lanczos", left_vectors=False,
                                                           algorithm="block"))
     t_sym, r_sym = timed_case(em, CaseSpec("dead", ["follower"], False), settings)
+    t_slu, r_slu = timed_case(em, follower, EigenSettings(n_modes=modes, method="lanczos", left_vectors=False,
+                                                          backend="superlu"))
     sigma = r_ff["solver"]["shift"]
     A = (s.K + s.KG + Kc).tocsc()
     t0 = time.perf_counter()
@@ -128,6 +130,7 @@ def block(n_dof: int, modes: int) -> None:
     el = slice(6, modes)
     diff = float(np.max(np.abs(lam[el] - w[el]) / np.abs(w[el])))
     diff_blk = float(np.max(np.abs(r_blk.solution.eigenvalues[el] - w[el]) / np.abs(w[el])))
+    diff_slu = float(np.max(np.abs(r_slu.solution.eigenvalues[el] - w[el]) / np.abs(w[el])))
     print(f"\nhex block with follower end pressures, {em.M.shape[0]} ERD DOF, {modes} modes, no control")
     print("| solver | seconds | x faster than scipy eigs |")
     print("|---|---|---|")
@@ -139,8 +142,11 @@ def block(n_dof: int, modes: int) -> None:
     print(f"| freefree, follower case, block Krylov-Schur (blocks of {r_blk['solver']['right']['block_size']}) | "
           f"{t_blk:.2f} | {t_sp / t_blk:.2f} |")
     print(f"| freefree, the same model's symmetric case (K + K^g) | {t_sym:.2f} | {t_sp / t_sym:.2f} |")
+    print(f"| freefree without PARDISO, follower case (SuperLU LU: METIS, threshold pivoting; factor "
+          f"{r_slu['solver']['factor_nnz'] / 1e6:.1f} M entries, PARDISO's {r_ff['solver']['factor_nnz'] / 1e6:.1f} M)"
+          f" | {t_slu:.2f} | {t_sp / t_slu:.2f} |")
     print(f"follower / symmetric time: {t_ff / t_sym:.2f}; elastic eigenvalues against eigs: max relative "
-          f"difference {diff:.1e} (block Krylov-Schur {diff_blk:.1e})")
+          f"difference {diff:.1e} (block Krylov-Schur {diff_blk:.1e}, SuperLU {diff_slu:.1e})")
     rec = r_ff["solver"].get("refinement", {})
     print(f"refinement: {rec.get('refined', 0)} modes refined (largest bound eps kappa_i {rec.get('largest_bound', 0):.0e}"
           f" against the threshold {rec.get('threshold', 0):.0e})")

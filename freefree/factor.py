@@ -6,6 +6,7 @@ on x86-64 Linux and Windows; symmetric-indefinite mode) is the fastest of PARDIS
 SuperLU, and reports the inertia of K - sigma M (a Sturm count). Elsewhere SuperLU serves, in symmetric
 mode with METIS's nested-dissection ordering (``pymetis``, a default dependency with wheels everywhere),
 which on every family measured beats scipy's default COLAMD ordering; MMD(A'+A) where pymetis is missing.
+General (follower) and complex (direct FRF) matrices take the same ordering with threshold partial pivoting.
 The memory a factor will need is checked against what is available before it is allocated.
 
 >>> import scipy.sparse as sp, numpy as np
@@ -33,7 +34,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import SolverError
 
-# SuperLU's factor is at least this many times the matrix's entries (12 bytes each) before it is tried
+# SuperLU's factor is at least this many times the matrix's entries before it is tried (memory check)
 SUPERLU_FILL_GUESS = 4
 # factors with more stored entries than this do not have their U diagonal extracted for the inertia
 SUPERLU_INERTIA_MAX_NNZ = 30_000_000
@@ -339,58 +340,80 @@ def nested_dissection(A: sp.spmatrix) -> np.ndarray | None:
 
 
 SUPERLU_ORDERINGS = {"mmd": "MMD_AT_PLUS_A", "colamd": "COLAMD", "metis": "NATURAL"}
+# a general matrix's diagonal pivot is kept while at least this fraction of its column's largest entry
+NONSYMMETRIC_PIVOT_THRESHOLD = 0.1
 
 
 class SuperLUFactor:
     """scipy SuperLU. Symmetric matrices: symmetric mode (diagonal pivots), where P A P' = L U with
     U = D L', so the signs of diag(U) give the inertia. ``ordering``: "metis" (nested dissection of
-    METIS through pymetis, applied as P A P' before a natural-order factorization: the ordering of PARDISO,
-    the least fill on 3D meshes), "mmd" (SuperLU's MMD on A' + A) or "colamd" (scipy's default); "auto"
-    is METIS where pymetis is installed, else MMD."""
+    METIS through pymetis on the graph of |A| + |A'|, applied as P A P' before a natural-order
+    factorization: the ordering of PARDISO, the least fill on 3D meshes), "mmd" (SuperLU's MMD on A' + A)
+    or "colamd" (scipy's default); "auto" is METIS where pymetis is installed, else MMD for a symmetric
+    matrix and COLAMD for a general one.
+
+    A general matrix with METIS is factorized in SuperLU's symmetric mode with threshold partial pivoting
+    (``diag_pivot_thresh`` NONSYMMETRIC_PIVOT_THRESHOLD: the diagonal pivot is kept unless it is smaller than
+    that fraction of its column's largest entry, then the row is exchanged): the ERD systems of follower
+    cases are nonsymmetric in value only (K^cor, about 1e-4 of K), and their nested-dissection factor has
+    the fill of the symmetric one, where COLAMD's column ordering fills about 2.8x as much (20k-DOF hex
+    block: 14.2 M against 40.3 M entries, 0.5 s against 4.2 s). A complex matrix (the dynamic stiffness
+    K (1 + i g) - w^2 M + i w C of a direct frequency response) is factorized in complex arithmetic, in
+    that way whether it is symmetric or not: near a resonance it is indefinite and needs the pivoting."""
 
     backend = "superlu"
 
     def __init__(self, A: sp.spmatrix, symmetric: bool, ordering: str = "auto",
                  reuse: FillOrdering | None = None):
-        A = sp.csc_matrix(A, dtype=float)
+        self.dtype = np.complex128 if np.iscomplexobj(A.data if sp.issparse(A) else A) else np.float64
+        A = sp.csc_matrix(A, dtype=self.dtype)
+        pivoted = not symmetric or self.dtype == np.complex128      # threshold pivoting, not diagonal pivots
         self._perm = None
         self.fill_ordering, self.ordering_reused = None, False
         if ordering == "auto":
-            ordering = "metis" if symmetric and importlib.util.find_spec("pymetis") else "mmd"
-        if symmetric and ordering == "metis":
+            ordering = "metis" if importlib.util.find_spec("pymetis") else ("mmd" if symmetric else "colamd")
+        if ordering == "metis":
             A.sort_indices()
-            pattern = _pattern(A.indptr, A.indices, A.shape[0])     # of A' = A: the same entries
+            pattern = _pattern(A.indptr, A.indices, A.shape[0])     # of A' (CSC read as CSR)
+            if not symmetric:                                       # the graph METIS orders: A + A'
+                pattern = (pattern + pattern.T).tocsr()
+                pattern.sort_indices()
             self.ordering_reused = reuse is not None and reuse.covers(self.backend, pattern)
             self._perm = reuse.perm if self.ordering_reused else nested_dissection(A)
             if self._perm is None:
-                ordering = "mmd"
+                ordering = "mmd" if symmetric else "colamd"
             else:
                 self.fill_ordering = reuse if self.ordering_reused else \
                     FillOrdering(self.backend, self._perm, pattern)
                 A = A[self._perm][:, self._perm].tocsc()
-        self.ordering = ordering if symmetric else "colamd"      # splu's default for a general matrix
+        self.ordering = ordering
         try:
-            check_memory(SUPERLU_FILL_GUESS * 12 * A.nnz, f"the SuperLU factor of a {A.shape[0]} x "
+            entry = np.dtype(self.dtype).itemsize + 4                # a value and its row index
+            check_memory(SUPERLU_FILL_GUESS * entry * A.nnz, f"the SuperLU factor of a {A.shape[0]} x "
                          f"{A.shape[1]} sparse matrix with {A.nnz} entries (a guess of its fill)")
-            if symmetric:
+            if not pivoted:
                 self._lu = spla.splu(A, permc_spec=SUPERLU_ORDERINGS[ordering], diag_pivot_thresh=0.0,
                                      options={"SymmetricMode": True})
+            elif ordering == "metis":
+                self._lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=NONSYMMETRIC_PIVOT_THRESHOLD,
+                                     options={"SymmetricMode": True})
             else:
-                self._lu = spla.splu(A)
+                self._lu = spla.splu(A, permc_spec=SUPERLU_ORDERINGS[ordering])
         except RuntimeError as exc:
             raise SolverError(f"SuperLU: {exc} (the matrix is singular)") from None
         except MemoryError:
             raise SolverError(f"the SuperLU factor of a {A.shape[0]} x {A.shape[1]} sparse matrix does not fit "
                               f"in memory ({available_memory() / 2**30:.1f} GiB available)") from None
         self.factor_nnz = int(self._lu.nnz)
+        # pivots taken off the diagonal (the rows threshold pivoting exchanged; 0 in symmetric mode)
+        self.row_exchanges = int(np.count_nonzero(self._lu.perm_r != self._lu.perm_c))
         self.n_negative = None
-        if symmetric and self._lu.nnz <= SUPERLU_INERTIA_MAX_NNZ and \
-                np.array_equal(self._lu.perm_r, self._lu.perm_c):
+        if not pivoted and self._lu.nnz <= SUPERLU_INERTIA_MAX_NNZ and self.row_exchanges == 0:
             d = self._lu.U.diagonal()
             self.n_negative = int(np.count_nonzero(d < 0))
 
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
-        b = np.asarray(b, dtype=float)
+        b = np.asarray(b, dtype=self.dtype)
         if self._perm is None:
             return self._lu.solve(b, trans="T" if transpose else "N")
         x = np.empty_like(b)

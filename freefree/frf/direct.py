@@ -7,8 +7,10 @@ A = [[A_rr, A_rm], [A_mr, A_mm]] only the sparse A_mm is factorized (R <= 6 bord
     Z = A_mm^-1 A_mr,   S = A_rr - A_rm Z,   x_r = S^-1 (b_r - A_rm A_mm^-1 b_m),   x_m = A_mm^-1 b_m - Z x_r
 
 followed by iterative refinement on the whole bordered system. A_mm is complex; backends: complex SuperLU
-(scipy, COLAMD; everywhere), or PARDISO (MKL, optional) in complex arithmetic: complex symmetric LDL'
-(mtype 6; A = A' without conjugation) when K, M and C are symmetric, complex LU (mtype 13) otherwise.
+(everywhere; METIS nested dissection and threshold partial pivoting, :class:`freefree.factor.SuperLUFactor`,
+the ordering computed at the first frequency and kept for the others, whose pattern is the same), or
+PARDISO (MKL, a default dependency on x86-64 Linux and Windows) in complex arithmetic: complex symmetric
+LDL' (mtype 6; A = A' without conjugation) when K, M and C are symmetric, complex LU (mtype 13) otherwise.
 
 If A_mm alone is singular (an undamped resonance of the model fixed at the c-set) the full bordered matrix
 (scipy.sparse.bmat of the dense border and A_mm) is factorized instead. Each frequency is solved on its own,
@@ -19,10 +21,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..erd import Bordered
 from ..errors import InputError, SolverError
+from ..factor import FillOrdering, SuperLUFactor, choose_backend, factorize
 from .damping import _clean, structural_damping
 from .grid import TWO_PI, _finite_number
 from .outputs import Recovery
@@ -34,40 +36,40 @@ def _bordered_full(A: Bordered) -> sp.csc_matrix:
 
 
 class _ComplexFactor:
-    """A complex sparse factorization: PARDISO complex symmetric (mtype 6) or nonsymmetric (13), or SuperLU."""
+    """A complex sparse factorization: PARDISO complex symmetric (mtype 6) or nonsymmetric (13), or SuperLU
+    (complex, METIS ordering, threshold pivoting), which takes the fill ordering ``reuse`` of an earlier
+    frequency where it covers A's pattern."""
 
-    def __init__(self, A: sp.spmatrix, symmetric: bool, backend: str):
+    def __init__(self, A: sp.spmatrix, symmetric: bool, backend: str, reuse: FillOrdering | None = None):
         self.backend = backend
         self.n = A.shape[0]
         if backend == "pardiso":
-            from ..factor import factorize
             self._f = factorize(sp.csr_matrix(A, dtype=complex), symmetric=symmetric, backend="pardiso")
         else:
-            try:
-                self._lu = spla.splu(sp.csc_matrix(A, dtype=complex), permc_spec="COLAMD")
-            except RuntimeError as exc:
-                raise SolverError(f"SuperLU: {exc}") from None
+            self._f = SuperLUFactor(sp.csc_matrix(A, dtype=complex), symmetric, reuse=reuse)
+        self.fill_ordering = self._f.fill_ordering
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=complex)
-        if self.backend == "pardiso":
-            return np.asarray(self._f.solve(b)).reshape(b.shape)
-        return self._lu.solve(b)
+        return np.asarray(self._f.solve(b)).reshape(b.shape)
 
 
 class _BorderedComplexSolve:
     """(A)^-1 for a complex bordered A: factor of A_mm + R x R Schur complement (see module docstring);
     the full bordered matrix is factorized when A_mm alone is singular."""
 
-    def __init__(self, A: Bordered, symmetric: bool, backend: str, full: bool = False):
+    def __init__(self, A: Bordered, symmetric: bool, backend: str, full: bool = False,
+                 reuse: FillOrdering | None = None):
         self.A = A
         self.R = A.n_r
         self.full = None
+        self.fill_ordering = reuse
         if full:
             self.full = _ComplexFactor(_bordered_full(A), symmetric, backend)
             return
         try:
-            self.f = _ComplexFactor(A.mm, symmetric, backend)
+            self.f = _ComplexFactor(A.mm, symmetric, backend, reuse=reuse)
+            self.fill_ordering = self.f.fill_ordering
             Z = self.f.solve(np.asarray(A.mr))
             S = A.rr - A.rm @ Z
             if not np.all(np.isfinite(Z)) or np.linalg.cond(S) > 1e14:
@@ -127,11 +129,11 @@ def direct_frf(K: Bordered, M: Bordered, F: np.ndarray, freqs_hz: np.ndarray, *,
     symmetric = max(K.asymmetry(), M.asymmetry(), 0.0 if C is None else C.asymmetry()) <= 1e-12
     name = "dense"
     if sparse:
-        from ..factor import choose_backend
         name = choose_backend(backend)
         if name == "dense":
             sparse = False
     worst = 0.0
+    ordering: FillOrdering | None = None      # A_mm's pattern is the same at every frequency
     Kc = K * (1.0 + 1j * g)
     for j, fj in enumerate(f):
         w = TWO_PI * fj
@@ -142,7 +144,8 @@ def direct_frf(K: Bordered, M: Bordered, F: np.ndarray, freqs_hz: np.ndarray, *,
         try:
             if sparse:
                 A = Bordered(A.rr, A.rm, A.mr, sp.csr_matrix(A.mm))
-                solver = _BorderedComplexSolve(A, symmetric, name)
+                solver = _BorderedComplexSolve(A, symmetric, name, reuse=ordering)
+                ordering = solver.fill_ordering
             else:
                 lu = la.lu_factor(A.to_dense(), check_finite=False)
                 if np.any(np.diag(lu[0]) == 0):
