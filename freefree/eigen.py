@@ -488,7 +488,9 @@ def lowest_modes(K: Bordered, M: Bordered, n_modes: int, *, symmetric: bool = Tr
                 name = "dense" if uses_dense(n, n_modes, method, dense_max) else choose_backend(backend)
                 sol = _general_shift_invert(K, M, n_modes, sigma, name, tol, left_vectors, settings, max_tries,
                                             operator)
-            if refine and (not ggev or n <= GGEV_MAX):      # not every mode of a large ggev solve
+            if not refine:
+                sol.solver["refinement"] = {"off": True}
+            elif not ggev or n <= GGEV_MAX:      # not every mode of a large ggev solve
                 sol = _refined(K, M, sol, name, ordering, budget_seconds=max(1.0, time.perf_counter() - t0))
             if not ggev:
                 sol.solver["max_relative_residual"] = checked_residual(relative_residual(

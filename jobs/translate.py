@@ -203,7 +203,7 @@ def eigen_settings(spec: JobSpec, left_vectors: bool) -> analysis.EigenSettings:
     e = spec.eigen
     return analysis.EigenSettings(n_modes=e.n_modes, method=e.method, backend=e.backend, shift_hz=e.shift_hz,
                                   rigid_tol_hz=e.rigid_tol_hz, tol=e.tol, shape_dofs=[tuple(d) for d in e.shape_dofs],
-                                  left_vectors=left_vectors)
+                                  left_vectors=left_vectors, refine=e.refine)
 
 
 def case_specs(spec: JobSpec) -> list[analysis.CaseSpec]:

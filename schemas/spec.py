@@ -57,6 +57,9 @@ class EigenSpec(Strict):
     rigid_tol_hz: float = Field(1e-3, gt=0, description="modes below this frequency are rigid")
     tol: float = Field(0.0, ge=0, description="relative Ritz residual at convergence of the sparse eigen "
                        "solver (0: its default, 1e-12)")
+    refine: bool = Field(True, description="follower (nonsymmetric) cases: refine each mode whose eigenvalue "
+                         "double precision leaves uncertain (eps kappa_i above 1e-9) by Newton's method with "
+                         "extended-precision residuals; what was done is in the case's solver.refinement")
     shape_dofs: list[DofRef] = Field(default_factory=list,
                                      description="absolute mode shapes xbar = T q at these DOF")
     shapes: Optional[ShapesSpec] = Field(None, description="mode shapes at every grid, as a download "
