@@ -368,6 +368,40 @@ def test_sparse_lanczos_path_matches_dense(beam, monkeypatch):
     np.testing.assert_allclose(sparse.K[:6, :6], dense.K[:6, :6], rtol=1e-9, atol=1e-6)
 
 
+@pytest.mark.parametrize("backend", [b for b in available_backends() if b != "dense"])
+def test_modes_below_a_cutoff_are_counted_first_and_found_in_one_lanczos_run(backend, monkeypatch):
+    """A cutoff alone: the Sturm count of K_ii - lambda_cut M_ii says how many modes lie below, one Lanczos
+    run computes that many, and they are LAPACK's (the dense path); without a count (a backend with no
+    inertia) the guess-and-double loop finds the same modes with more runs. Tolerance 1e-6: this 400-element
+    beam's lowest eigenvalues are known in double precision to about eps lambda_max / lambda_1, 7e-7 (two
+    Lanczos runs of different sizes differ by 3e-7)."""
+    import freefree.cb as cbmod
+    long = stick(n_el=400)
+    cut = 2000.0
+    monkeypatch.setattr(cbmod, "DENSE_INTERIOR_MAX", 10**5)
+    dense = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
+    monkeypatch.setattr(cbmod, "DENSE_INTERIOR_MAX", 0)
+    runs, count = [], []
+    lanczos, below = cbmod._sparse_fixed_interface_modes, cbmod.modes_below
+    monkeypatch.setattr(cbmod, "_sparse_fixed_interface_modes", lambda *a: runs.append(a[-1]) or lanczos(*a))
+    monkeypatch.setattr(cbmod, "modes_below", lambda *a: count.append(below(*a)) or count[-1])
+    counted = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
+    assert dense.n_modes > 40 and count == [dense.n_modes] and runs == [dense.n_modes]
+    np.testing.assert_allclose(counted.eigenvalues, dense.eigenvalues, rtol=1e-6)
+    runs.clear()
+    monkeypatch.setattr(cbmod, "modes_below", lambda *a: None)
+    doubled = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
+    assert len(runs) >= 3 and runs[0] == 20 and doubled.n_modes == dense.n_modes
+    np.testing.assert_allclose(doubled.eigenvalues, dense.eigenvalues, rtol=1e-6)
+    # a count given with the cutoff: at most that many, the lowest, in one run
+    runs.clear()
+    monkeypatch.setattr(cbmod, "modes_below", below)
+    capped = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, n_modes=10,
+                           backend=backend)
+    assert runs == [10]
+    np.testing.assert_allclose(capped.eigenvalues, dense.eigenvalues[:10], rtol=1e-6)
+
+
 def test_modal_coordinates_move_with_the_rigid_motions_only_where_the_constraint_modes_miss_them(beam):
     """A structure (K X = 0): the constraint modes carry the rigid motions, X_q is None. A liquid on a rigid
     tank grid, its free surface interior: the constraint modes keep the surface level under a rotation, and

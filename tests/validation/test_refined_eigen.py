@@ -56,7 +56,7 @@ def test_follower_beam_eigenvalues_against_the_exact_ones(monkeypatch):
     em = follower_beam(100)
     plain = EigenSettings(n_modes=10, method="lanczos", refine=False)
     sol = analyse_case(em, FOLLOWER, plain).solution
-    assert sol.solver["method"] == "shift-invert-general" and "refinement" not in sol.solver
+    assert sol.solver["method"] == "shift-invert-general" and sol.solver["refinement"] == {"off": True}
     refined = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, method="lanczos")).solution
     monkeypatch.setattr(eigen, "GGEV_MAX", 10 ** 9)
     r = analyse_case(em, FOLLOWER, EigenSettings(n_modes=10, refine=False))
