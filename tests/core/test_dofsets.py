@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from freefree.dofsets import DofTable
@@ -47,3 +48,27 @@ def test_csv_round_trip_and_errors():
         DofTable.from_csv_text("grid,component,x,y,z\n1,two,0,0,0\n")
     with pytest.raises(InputError, match="expected 5 columns"):
         DofTable.from_csv_text("grid,component,x,y,z\n1,2,0,0\n")
+
+
+def test_csv_fast_and_row_by_row_reads_agree_and_bad_rows_are_named_by_line():
+    """numpy's parser reads plain rows; anything else goes to the row-by-row reader, which names the line:
+    both give the same table where both can read it."""
+    rng = np.random.default_rng(2)
+    grid = np.repeat(np.arange(1, 201), 6)
+    comp = np.tile(np.arange(1, 7), 200)
+    xyz = np.repeat(rng.standard_normal((200, 3)), 6, axis=0)
+    t = DofTable(grid, comp, xyz)
+    text = t.to_csv()
+    for variant in (text, text.replace("\n", "\r\n"), text.replace(",", " , "), text + "\n\n"):
+        back = DofTable.from_csv_text(variant)
+        np.testing.assert_array_equal(back.xyz, xyz)
+        np.testing.assert_array_equal(back.grid, grid)
+    quoted = DofTable.from_csv_text(text.replace("\n1,", '\n"1",', 1))      # quotes: the row reader
+    np.testing.assert_array_equal(quoted.xyz, xyz)
+    rows = text.splitlines()
+    for line, bad, message in ((5, "4,2,0,0,0,9", "line 5: expected 5 columns"),
+                               (7, "6,1.5,0,0,0", "line 7: cannot read"),
+                               (3, "0,1,0,0,0", "line 3: grid id 0 is not a grid id")):
+        broken = "\n".join(rows[:line - 1] + [bad] + rows[line:]) + "\n"
+        with pytest.raises(InputError, match=message):
+            DofTable.from_csv_text(broken)
