@@ -154,10 +154,9 @@ class DofTable:
         of integers and numbers (quotes, blank or extra cells, a bad value) is read row by row, which names
         the line at fault."""
         reader = csv.reader(io.StringIO(text))
-        try:
-            header = next(reader)
-        except StopIteration:
-            raise InputError(f"{source}: empty file; expected a CSV header grid,component,x,y,z") from None
+        header = next(csv_rows(reader, source, "grid,component,x,y,z"), (1, None))[1]
+        if header is None:
+            raise InputError(f"{source}: empty file; expected a CSV header grid,component,x,y,z")
         names = [h.strip().lower() for h in header]
         expected = ["grid", "component", "x", "y", "z"]
         if names != expected:
@@ -181,7 +180,7 @@ class DofTable:
     def _read_rows(cls, reader, source: str) -> "DofTable":
         """The rows after the header, one by one; the first that cannot be read is named by its line."""
         grid, comp, xyz = [], [], []
-        for lineno, row in enumerate(reader, start=2):
+        for lineno, row in csv_rows(reader, source, "grid,component,x,y,z"):
             if not row or all(not cell.strip() for cell in row):
                 continue
             if len(row) != 5:
@@ -200,6 +199,19 @@ class DofTable:
         if not grid:
             raise InputError(f"{source}: no DOF rows after the header")
         return cls._checked(source, grid, comp, xyz)
+
+
+def csv_rows(reader, source: str, expected: str):
+    """(line number, cells) of each row a csv reader gives; a row it cannot read (a field over the csv
+    module's limit) is an InputError naming its line and what the file should hold (``expected``)."""
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise InputError(f"{source} line {reader.line_num}: not a CSV row of {expected} ({exc})") from None
+        yield reader.line_num, row
 
 
 def _plain_rows(body: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

@@ -24,7 +24,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from ..dofsets import MAX_GRID_ID
+from ..dofsets import MAX_GRID_ID, csv_rows
 from ..errors import InputError
 
 HEADERS = (["g1", "g2", "g3", "g4"], ["grid_a", "grid_b"])
@@ -48,15 +48,15 @@ class Drawing:
 
     @classmethod
     def from_csv_text(cls, text: str, source: str = "drawing") -> "Drawing":
-        reader = csv.reader(io.StringIO(text))
-        try:
-            header = [h.strip().lower() for h in next(reader)]
-        except StopIteration:
-            raise InputError(f"{source}: empty file; expected a CSV header g1,g2,g3,g4") from None
+        rows_read = csv_rows(csv.reader(io.StringIO(text)), source, "grid ids g1,g2,g3,g4")
+        first = next(rows_read, None)
+        if first is None:
+            raise InputError(f"{source}: empty file; expected a CSV header g1,g2,g3,g4")
+        header = [h.strip().lower() for h in first[1]]
         if header not in HEADERS:
             raise InputError(f"{source}: header is {header}; expected g1,g2,g3,g4 (or grid_a,grid_b)")
         rows = []
-        for lineno, row in enumerate(reader, start=2):
+        for lineno, row in rows_read:
             cells = [c.strip() for c in row]
             while cells and not cells[-1]:
                 cells.pop()

@@ -72,3 +72,10 @@ def test_csv_fast_and_row_by_row_reads_agree_and_bad_rows_are_named_by_line():
         broken = "\n".join(rows[:line - 1] + [bad] + rows[line:]) + "\n"
         with pytest.raises(InputError, match=message):
             DofTable.from_csv_text(broken)
+
+
+def test_a_field_over_the_csv_limit_is_an_input_error_naming_its_line():
+    with pytest.raises(InputError, match=r"line 1: not a CSV row of grid,component"):
+        DofTable.from_csv_text('"' + "g" * 200_000 + '",component,x,y,z\n1,1,0,0,0\n')
+    with pytest.raises(InputError, match=r"line 3: not a CSV row of grid,component"):
+        DofTable.from_csv_text('grid,component,x,y,z\n1,1,0,0,0\n"' + "1" * 200_000 + '",1,0,0,0\n')

@@ -35,3 +35,9 @@ def test_the_header_tells_a_drawing_from_a_dof_table(tmp_path):
     (tmp_path / "d.csv").write_bytes(b"\x80\x81")
     with pytest.raises(InputError, match="not a text CSV"):
         read_drawing(tmp_path / "d.csv")
+
+
+def test_a_field_over_the_csv_limit_is_an_input_error_naming_its_line():
+    text = 'g1,g2,g3,g4\n1,2\n"' + "1" * 200_000 + '",2\n'
+    with pytest.raises(InputError, match=r"line 3: not a CSV row of grid ids"):
+        Drawing.from_csv_text(text)
