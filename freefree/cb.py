@@ -243,15 +243,17 @@ def _fixed_interface_modes(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, factor, n_m
         below = None if lam_cut is None else modes_below(K_ii, M_ii, lam_cut, factor, backend)
         if below == 0:
             return np.zeros(0), np.zeros((n_i, 0))
-        if below is not None:            # the count below the cutoff known: one Lanczos run of that many
-            k = min(limit, below, n_i - 2)
+        if below is not None:
+            # the count below the cutoff, and a few more: a mode above the cutoff shows that none below is
+            # missing (were the count off, the loop goes on as without one)
+            k = min(limit, below + max(2, below // 20), n_i - 2)
         else:                            # a guess, doubled until a mode above the cutoff shows
             k = min(n_i - 2, limit if n_modes is not None else 20)
         while True:
             lam, V = _sparse_fixed_interface_modes(K_ii, M_ii, factor, k)
             order = np.argsort(lam)
             lam, V = lam[order], V[:, order]
-            if lam_cut is None or below is not None or lam[-1] > lam_cut or k >= min(limit, n_i - 2):
+            if lam_cut is None or lam[-1] > lam_cut or k >= min(limit, n_i - 2):
                 break
             k = min(2 * k, n_i - 2, limit)
     sel = np.ones(lam.size, dtype=bool)

@@ -386,13 +386,19 @@ def test_modes_below_a_cutoff_are_counted_first_and_found_in_one_lanczos_run(bac
     monkeypatch.setattr(cbmod, "_sparse_fixed_interface_modes", lambda *a: runs.append(a[-1]) or lanczos(*a))
     monkeypatch.setattr(cbmod, "modes_below", lambda *a: count.append(below(*a)) or count[-1])
     counted = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
-    assert dense.n_modes > 40 and count == [dense.n_modes] and runs == [dense.n_modes]
+    assert dense.n_modes > 40 and count == [dense.n_modes]
+    assert runs == [dense.n_modes + max(2, dense.n_modes // 20)]      # a few above, none missing
     np.testing.assert_allclose(counted.eigenvalues, dense.eigenvalues, rtol=1e-6)
     runs.clear()
     monkeypatch.setattr(cbmod, "modes_below", lambda *a: None)
     doubled = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
     assert len(runs) >= 3 and runs[0] == 20 and doubled.n_modes == dense.n_modes
     np.testing.assert_allclose(doubled.eigenvalues, dense.eigenvalues, rtol=1e-6)
+    # a count off by three (an inertia a backend got wrong) is seen and the loop goes on
+    runs.clear()
+    monkeypatch.setattr(cbmod, "modes_below", lambda *a: below(*a) - 3)
+    short = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
+    assert len(runs) == 2 and short.n_modes == dense.n_modes
     # a count given with the cutoff: at most that many, the lowest, in one run
     runs.clear()
     monkeypatch.setattr(cbmod, "modes_below", below)
