@@ -66,6 +66,7 @@ from .threads import sequential_openblas
 
 TWO_PI = 2.0 * np.pi
 DENSE_INTERIOR_MAX = 1200          # interior sets up to this size use LAPACK for the fixed-interface modes
+STURM_ROUNDING = 1e-8             # an eigenvalue this close (relative) to a cutoff may be counted below it or not
 RESIDUAL_DEPENDENCE_TOL = 1e-10    # squared relative M-norm left after orthogonalisation below which a residual vector is dropped
 MODAL_GRID_BASE = 900_000_000
 MODAL_GRID_STRIDE = 100_000
@@ -253,7 +254,8 @@ def _fixed_interface_modes(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, factor, n_m
             lam, V = _sparse_fixed_interface_modes(K_ii, M_ii, factor, k)
             order = np.argsort(lam)
             lam, V = lam[order], V[:, order]
-            if lam_cut is None or lam[-1] > lam_cut or k >= min(limit, n_i - 2):
+            if lam_cut is None or k >= min(limit, n_i - 2) or (lam[-1] > lam_cut and (
+                    below is None or np.count_nonzero(lam <= lam_cut * (1 + STURM_ROUNDING)) >= below)):
                 break
             k = min(2 * k, n_i - 2, limit)
     sel = np.ones(lam.size, dtype=bool)
@@ -270,8 +272,9 @@ def modes_below(K_ii: sp.csr_matrix, M_ii: sp.csr_matrix, lam_cut: float, factor
     Sturm count; massless directions have infinite eigenvalues and count none). One factorization, on the
     fill ordering of K_ii's, tells the Lanczos run how many modes to compute, where asking for a guess and
     doubling it runs Lanczos again each time (1.7x to 1.9x the time on the shell campaign's tanks). None
-    where the count is not known: the backend reports no inertia, or the shift falls on an eigenvalue (a
-    pivot perturbed)."""
+    where the count is not known: the backend reports no inertia, or PARDISO perturbed a pivot. A cutoff
+    within rounding of an eigenvalue may count it or not; the caller's Lanczos run asks for a few modes more
+    and checks that it found as many below the cutoff as counted (a repeated eigenvalue Lanczos missed)."""
     try:
         shifted = factorize((K_ii - lam_cut * M_ii).tocsc(), symmetric=True, backend=backend,
                             reuse=getattr(factor, "fill_ordering", None))

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import csv
 import io
-import warnings
+import re
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -150,10 +150,10 @@ class DofTable:
     @classmethod
     def from_csv_text(cls, text: str, source: str = "dof_table") -> "DofTable":
         """Parse ``grid,component,x,y,z`` CSV with a header row. The rows go to numpy's parser (a 300k-DOF
-        table in 0.25 s where a row-by-row read takes 0.8 s); a table it does not read as five plain columns
+        table in 0.4 s where a row-by-row read takes 0.85 s); a table it does not read as five plain columns
         of integers and numbers (quotes, blank or extra cells, a bad value) is read row by row, which names
         the line at fault."""
-        reader = csv.reader(io.StringIO(text))
+        reader = csv.reader(io.StringIO(text, newline=""))     # \n, \r\n or \r
         header = next(csv_rows(reader, source, "grid,component,x,y,z"), (1, None))[1]
         if header is None:
             raise InputError(f"{source}: empty file; expected a CSV header grid,component,x,y,z")
@@ -161,8 +161,8 @@ class DofTable:
         expected = ["grid", "component", "x", "y", "z"]
         if names != expected:
             raise InputError(f"{source}: header is {header}; expected grid,component,x,y,z")
-        end = text.find("\n")
-        fast = None if end < 0 else _plain_rows(text[end + 1:])
+        line = _HEADER_LINE.match(text)          # ended by \n or \r\n (a lone \r: the row reader)
+        fast = None if line is None else _plain_rows(text[line.end():])
         if fast is not None:
             return cls._checked(source, *fast)
         return cls._read_rows(reader, source)
@@ -215,25 +215,32 @@ def csv_rows(reader, source: str, expected: str):
 
 
 def _plain_rows(body: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(grid, component, xyz) of CSV rows that are five plain cells each, integer, integer and three numbers,
-    by numpy's parser; None where the row-by-row reader must look (quotes, blank or extra cells, a value
-    that is not a number, a grid id out of range, no rows): it names the line."""
-    if '"' in body:
+    """(grid, component, xyz) of CSV rows that are five plain cells each, two integers (ASCII digits) and
+    three numbers, by numpy's parser; None where the row-by-row reader must look (quotes, blank or extra
+    cells, a value that is not a number, a grid id out of range, a line longer than the csv module reads,
+    no rows): it names the line."""
+    if '"' in body or not body.strip():
+        return None
+    if max(map(len, body.split("\n"))) > csv.field_size_limit():
         return None
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")          # an empty body is a warning to loadtxt
-            ints = np.loadtxt(io.StringIO(body), delimiter=",", usecols=(0, 1), dtype=np.int64, comments=None,
-                              ndmin=2)
-            xyz = np.loadtxt(io.StringIO(body), delimiter=",", usecols=(2, 3, 4), dtype=float, comments=None,
-                             ndmin=2)
-    except (ValueError, UserWarning):
+        ints = np.loadtxt(io.StringIO(body), delimiter=",", usecols=(0, 1), dtype=np.int64, comments=None,
+                          ndmin=2)
+        xyz = np.loadtxt(io.StringIO(body), delimiter=",", usecols=(2, 3, 4), dtype=float, comments=None,
+                         ndmin=2)
+    except ValueError:
         return None
-    # every row read has at least five cells (a shorter one fails usecols); more than four commas in all is
-    # a row with more cells
-    if ints.shape[0] == 0 or ints.shape[0] != xyz.shape[0] or body.count(",") != 4 * ints.shape[0]:
+    rows = ints.shape[0]
+    # every row read has at least five cells (a shorter one fails usecols), more than four commas in all is
+    # a row with more, and each row starts with two integer literals (so no "1.5" was read as an integer)
+    if rows == 0 or xyz.shape[0] != rows or body.count(",") != 4 * rows or \
+            len(_TWO_INTEGERS.findall(body)) != rows:
         return None
     grid = ints[:, 0]
     if grid.min() < 1 or grid.max() > MAX_GRID_ID:
         return None
     return grid, ints[:, 1], xyz
+
+
+_HEADER_LINE = re.compile(r"[^\r\n]*\r?\n")
+_TWO_INTEGERS = re.compile(r"^[ \t]*[+-]?[0-9]+[ \t]*,[ \t]*[+-]?[0-9]+[ \t]*,", re.MULTILINE)

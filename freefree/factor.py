@@ -171,9 +171,9 @@ class PardisoFactor:
         self._iparm[0] = 1      # supply iparm
         self._iparm[1] = 2      # METIS nested dissection ordering
         self._iparm[7] = 0      # no iterative refinement: each solve is one pass over the factor
-        self._iparm[9] = 13     # pivot perturbation 1e-13 (K - sigma M is positive definite here)
+        self._iparm[9] = 13     # pivot perturbation 1e-13 (refused unless allow_perturbed)
         self._iparm[10] = 0 if self.mtype == -2 else 1   # scaling and weighted matching, except for the
-        self._iparm[12] = 0 if self.mtype == -2 else 1   # real symmetric (positive definite here) case
+        self._iparm[12] = 0 if self.mtype == -2 else 1   # real symmetric case (K - sigma M, K_ii, a Sturm count)
         # 1 x 1 pivots only (iparm(21) = 0, no Bunch-Kaufman 2 x 2 blocks): D is diagonal, which the split
         # solves need; stable for the positive definite matrices they are asked for (a negative pivot shows)
         self._diagonal_pivots = diagonal_pivots and self.mtype == -2
@@ -340,8 +340,9 @@ def nested_dissection(A: sp.spmatrix) -> np.ndarray | None:
 
 
 SUPERLU_ORDERINGS = {"mmd": "MMD_AT_PLUS_A", "colamd": "COLAMD", "metis": "NATURAL"}
-# a general matrix's diagonal pivot is kept while at least this fraction of its column's largest entry
-NONSYMMETRIC_PIVOT_THRESHOLD = 0.1
+# threshold partial pivoting of a general or complex matrix (scaled to a unit diagonal): a diagonal pivot
+# is kept while at least this fraction of its column's largest entry
+PIVOT_THRESHOLD = 0.1
 
 
 class SuperLUFactor:
@@ -352,14 +353,18 @@ class SuperLUFactor:
     or "colamd" (scipy's default); "auto" is METIS where pymetis is installed, else MMD for a symmetric
     matrix and COLAMD for a general one.
 
-    A general matrix with METIS is factorized in SuperLU's symmetric mode with threshold partial pivoting
-    (``diag_pivot_thresh`` NONSYMMETRIC_PIVOT_THRESHOLD: the diagonal pivot is kept unless it is smaller than
-    that fraction of its column's largest entry, then the row is exchanged): the ERD systems of follower
-    cases are nonsymmetric in value only (K^cor, about 1e-4 of K), and their nested-dissection factor has
-    the fill of the symmetric one, where COLAMD's column ordering fills about 2.8x as much (20k-DOF hex
-    block: 14.2 M against 40.3 M entries, 0.5 s against 4.2 s). A complex matrix (the dynamic stiffness
-    K (1 + i g) - w^2 M + i w C of a direct frequency response) is factorized in complex arithmetic, in
-    that way whether it is symmetric or not: near a resonance it is indefinite and needs the pivoting."""
+    A general matrix with METIS is scaled symmetrically, S A S with S = |diag(A)|^-1/2 (1 where the
+    diagonal is zero), and factorized in SuperLU's symmetric mode with threshold partial pivoting
+    (``diag_pivot_thresh`` PIVOT_THRESHOLD: a diagonal pivot is kept unless it is smaller than that fraction
+    of its column's largest entry, then the row is exchanged); solves are x = S (S A S)^-1 S b, and the
+    same with A'. The scaling makes a stiffness matrix's diagonal 1 and its off-diagonal entries at most
+    about 1 in magnitude, whatever the units of its DOF (rotations beside translations), so that the
+    diagonal pivots stand. The ERD systems of follower cases are nonsymmetric in value only (K^cor, about
+    1e-4 of K), and their nested-dissection factor has the fill of the symmetric one, where COLAMD's column
+    ordering fills about 2.8x as much (20k-DOF hex block: 14.1 M against 40.3 M entries, 0.5 s against
+    4.2 s). A complex matrix (the dynamic stiffness K (1 + i g) - w^2 M + i w C of a direct frequency
+    response) is factorized in complex arithmetic, in that way whether it is symmetric or not: near a
+    resonance it is indefinite and needs the pivoting."""
 
     backend = "superlu"
 
@@ -368,7 +373,7 @@ class SuperLUFactor:
         self.dtype = np.complex128 if np.iscomplexobj(A.data if sp.issparse(A) else A) else np.float64
         A = sp.csc_matrix(A, dtype=self.dtype)
         pivoted = not symmetric or self.dtype == np.complex128      # threshold pivoting, not diagonal pivots
-        self._perm = None
+        self._perm, self._scale = None, None
         self.fill_ordering, self.ordering_reused = None, False
         if ordering == "auto":
             ordering = "metis" if importlib.util.find_spec("pymetis") else ("mmd" if symmetric else "colamd")
@@ -385,6 +390,10 @@ class SuperLUFactor:
             else:
                 self.fill_ordering = reuse if self.ordering_reused else \
                     FillOrdering(self.backend, self._perm, pattern)
+                if pivoted:
+                    self._scale = _diagonal_scaling(A)
+                    S = sp.diags(self._scale)
+                    A = (S @ A @ S).tocsc()
                 A = A[self._perm][:, self._perm].tocsc()
         self.ordering = ordering
         try:
@@ -395,7 +404,7 @@ class SuperLUFactor:
                 self._lu = spla.splu(A, permc_spec=SUPERLU_ORDERINGS[ordering], diag_pivot_thresh=0.0,
                                      options={"SymmetricMode": True})
             elif ordering == "metis":
-                self._lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=NONSYMMETRIC_PIVOT_THRESHOLD,
+                self._lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=PIVOT_THRESHOLD,
                                      options={"SymmetricMode": True})
             else:
                 self._lu = spla.splu(A, permc_spec=SUPERLU_ORDERINGS[ordering])
@@ -405,20 +414,38 @@ class SuperLUFactor:
             raise SolverError(f"the SuperLU factor of a {A.shape[0]} x {A.shape[1]} sparse matrix does not fit "
                               f"in memory ({available_memory() / 2**30:.1f} GiB available)") from None
         self.factor_nnz = int(self._lu.nnz)
-        # pivots taken off the diagonal (the rows threshold pivoting exchanged; 0 in symmetric mode)
-        self.row_exchanges = int(np.count_nonzero(self._lu.perm_r != self._lu.perm_c))
+        # in symmetric mode (the natural or MMD order of A' + A kept for rows and columns): the pivots
+        # threshold pivoting took off the diagonal; None where the rows are ordered by pivoting anyway (COLAMD)
+        symmetric_mode = not pivoted or ordering == "metis"
+        self.row_exchanges = int(np.count_nonzero(self._lu.perm_r != self._lu.perm_c)) if symmetric_mode else None
         self.n_negative = None
         if not pivoted and self._lu.nnz <= SUPERLU_INERTIA_MAX_NNZ and self.row_exchanges == 0:
             d = self._lu.U.diagonal()
             self.n_negative = int(np.count_nonzero(d < 0))
 
     def solve(self, b: np.ndarray, transpose: bool = False) -> np.ndarray:
+        b = np.asarray(b)
+        if np.iscomplexobj(b) and self.dtype == np.float64:     # a real factor: the two parts apart
+            return self.solve(b.real, transpose) + 1j * self.solve(b.imag, transpose)
         b = np.asarray(b, dtype=self.dtype)
+        trans = "T" if transpose else "N"
+        if self._scale is not None:                  # x = S (S A S)^-1 S b, and the same with A'
+            b = b * self._scale.reshape((-1,) + (1,) * (b.ndim - 1))
         if self._perm is None:
-            return self._lu.solve(b, trans="T" if transpose else "N")
-        x = np.empty_like(b)
-        x[self._perm] = self._lu.solve(b[self._perm], trans="T" if transpose else "N")
+            x = self._lu.solve(b, trans=trans)
+        else:
+            x = np.empty_like(b)
+            x[self._perm] = self._lu.solve(b[self._perm], trans=trans)
+        if self._scale is not None:
+            x *= self._scale.reshape((-1,) + (1,) * (x.ndim - 1))
         return x
+
+
+def _diagonal_scaling(A: sp.spmatrix) -> np.ndarray:
+    """S = |diag(A)|^-1/2, 1 where the diagonal is zero (a Lagrange row, a massless DOF at w = 0)."""
+    d = np.abs(A.diagonal())
+    with np.errstate(divide="ignore"):
+        return np.where(d > 0, 1.0 / np.sqrt(d), 1.0)
 
 
 class DenseFactor:

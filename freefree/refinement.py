@@ -178,7 +178,8 @@ class _Pencil:
     def chord(self, lam0: float) -> BorderedShiftInvert:
         """(K - lam0 M)^-1 by the solve's backend; where that perturbs a pivot (PARDISO perturbs those below
         1e-13 of the largest entry, which the low modes of a stiff model give at an eigenvalue: the follower
-        beam), by SuperLU's LU with partial pivoting, its memory checked first."""
+        beam), by SuperLU's LU (threshold partial pivoting, :class:`freefree.factor.SuperLUFactor`), its memory
+        checked first."""
         def made(backend: str) -> BorderedShiftInvert:
             return BorderedShiftInvert(self.K, self.M, lam0, backend, symmetric=False, ordering=self.ordering,
                                        at_eigenvalue=True)

@@ -18,6 +18,8 @@ Two job types (``type``):
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from typing import Annotated, Any, ClassVar, Literal, Optional, Union
 
 from pydantic import Discriminator, Field, Tag, TypeAdapter, field_validator, model_validator
@@ -399,6 +401,12 @@ _ADAPTER: TypeAdapter = TypeAdapter(JobSpec)
 def parse_spec(data: Any) -> AnalysisJob | ReduceJob | LiquidJob:
     """The job spec of a JSON-like object (raises pydantic's ValidationError)."""
     return _ADAPTER.validate_python(data)
+
+
+def spec_sha256(spec: AnalysisJob | ReduceJob | LiquidJob) -> str:
+    """sha256 of the spec's canonical JSON (every field, defaults included, keys sorted): what an
+    Idempotency-Key is bound to."""
+    return hashlib.sha256(json.dumps(spec.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()
 
 
 def parse_spec_json(text: str | bytes) -> AnalysisJob | ReduceJob | LiquidJob:

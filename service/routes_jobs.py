@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import asyncio
-import hashlib
 import json
 import re
 import time
@@ -21,7 +20,7 @@ from jobs.preflight import PreflightError, StoreCatalog, check_spec
 from jobs.status import JobStatus as JobState, status_record
 from jobs.store import ACTIVE, TERMINAL, Store, new_id
 from schemas.errors import ErrorBody
-from schemas.spec import JobSpec
+from schemas.spec import JobSpec, parse_spec, spec_sha256
 from service.dependencies import principal, store
 from service.errors import ApiError, expired, not_found, page_cursor
 
@@ -120,7 +119,7 @@ def _register_job(request: Request, spec: JobSpec, who: str, st: Store,
     except InputError as exc:
         raise ApiError(422, "invalid_input", str(exc)) from None
     body = spec.model_dump(mode="json")
-    spec_hash = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+    spec_hash = spec_sha256(spec)
     if idempotency_key:
         earlier = _earlier_submission(st, who, idempotency_key, spec_hash)
         if earlier is not None:
@@ -144,12 +143,25 @@ def _earlier_submission(st: Store, who: str, key: str, spec_hash: str) -> Option
     earlier = st.idempotent_job(who, key)
     if earlier is None:
         return None
-    if earlier["spec_sha256"] != spec_hash:
+    if earlier["spec_sha256"] != spec_hash and not _same_spec_today(st, earlier["job_id"], spec_hash):
         raise ApiError(409, "idempotency_conflict", "this Idempotency-Key was used with a different job spec")
     rec, must_send = outbox.revive_for_retry(st, earlier["job_id"])
     if rec is None:
         raise ApiError(409, "idempotency_conflict", "the job of this Idempotency-Key no longer exists")
     return rec, must_send
+
+
+def _same_spec_today(st: Store, job_id: str, spec_hash: str) -> bool:
+    """Whether the job's stored spec, read by today's schema (the defaults of fields added since then
+    filled in), is the spec of ``spec_hash``: a key bound before such a field was added still returns its
+    job to a client that sends the same spec again."""
+    rec = st.get_job(job_id)
+    if rec is None:
+        return False
+    try:
+        return spec_sha256(parse_spec(rec["spec"])) == spec_hash
+    except ValueError:                     # pydantic's ValidationError: a spec today's schema refuses
+        return False
 
 
 async def _reap(request: Request, st: Store, rec: dict) -> dict:

@@ -48,7 +48,7 @@ class Drawing:
 
     @classmethod
     def from_csv_text(cls, text: str, source: str = "drawing") -> "Drawing":
-        rows_read = csv_rows(csv.reader(io.StringIO(text)), source, "grid ids g1,g2,g3,g4")
+        rows_read = csv_rows(csv.reader(io.StringIO(text, newline="")), source, "grid ids g1,g2,g3,g4")
         first = next(rows_read, None)
         if first is None:
             raise InputError(f"{source}: empty file; expected a CSV header g1,g2,g3,g4")

@@ -399,6 +399,21 @@ def test_modes_below_a_cutoff_are_counted_first_and_found_in_one_lanczos_run(bac
     monkeypatch.setattr(cbmod, "modes_below", lambda *a: below(*a) - 3)
     short = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
     assert len(runs) == 2 and short.n_modes == dense.n_modes
+    # a run that finds fewer below the cutoff than counted (a repeated eigenvalue Lanczos missed) goes on
+    runs.clear()
+    monkeypatch.setattr(cbmod, "modes_below", below)
+
+    def first_run_misses_the_lowest(*args):
+        runs.append(args[-1])
+        lam, V = lanczos(*args)
+        if len(runs) == 1:
+            keep = np.argsort(lam)[1:]
+            return lam[keep], V[:, keep]
+        return lam, V
+    monkeypatch.setattr(cbmod, "_sparse_fixed_interface_modes", first_run_misses_the_lowest)
+    missed = craig_bampton(long.stiffness, long.mass, long.dofs, BOUNDARY, cutoff_hz=cut, backend=backend)
+    assert len(runs) == 2 and missed.n_modes == dense.n_modes
+    monkeypatch.setattr(cbmod, "_sparse_fixed_interface_modes", lambda *a: runs.append(a[-1]) or lanczos(*a))
     # a count given with the cutoff: at most that many, the lowest, in one run
     runs.clear()
     monkeypatch.setattr(cbmod, "modes_below", below)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from freefree.dofsets import DofTable
+from freefree.dofsets import DofTable, _plain_rows
 from freefree.errors import InputError
 
 
@@ -60,10 +60,13 @@ def test_csv_fast_and_row_by_row_reads_agree_and_bad_rows_are_named_by_line():
     t = DofTable(grid, comp, xyz)
     text = t.to_csv()
     for variant in (text, text.replace("\n", "\r\n"), text.replace(",", " , "), text + "\n\n"):
+        assert _plain_rows(variant.split("\n", 1)[1]) is not None        # numpy's parser read it
         back = DofTable.from_csv_text(variant)
         np.testing.assert_array_equal(back.xyz, xyz)
         np.testing.assert_array_equal(back.grid, grid)
     quoted = DofTable.from_csv_text(text.replace("\n1,", '\n"1",', 1))      # quotes: the row reader
+    for odd in ("1.0,1,0,0,0\n", "1,1,0,0,0,\n", "1,1," + "0" * 200_000 + "1,0,0\n", "1_0,1,0,0,0\n"):
+        assert _plain_rows(odd) is None                                  # left to the row reader
     np.testing.assert_array_equal(quoted.xyz, xyz)
     rows = text.splitlines()
     for line, bad, message in ((5, "4,2,0,0,0,9", "line 5: expected 5 columns"),
@@ -79,3 +82,11 @@ def test_a_field_over_the_csv_limit_is_an_input_error_naming_its_line():
         DofTable.from_csv_text('"' + "g" * 200_000 + '",component,x,y,z\n1,1,0,0,0\n')
     with pytest.raises(InputError, match=r"line 3: not a CSV row of grid,component"):
         DofTable.from_csv_text('grid,component,x,y,z\n1,1,0,0,0\n"' + "1" * 200_000 + '",1,0,0,0\n')
+
+
+def test_csv_line_endings_of_every_platform_are_read():
+    """\\n, \\r\\n and a lone \\r (an old Mac or Excel "CSV (Macintosh)" export), and a header ended otherwise
+    than its rows: every row is read, none is skipped."""
+    rows = ["grid,component,x,y,z", "1,1,0,0,0", "2,1,1,0,0", "3,1,2,0,0"]
+    for text in ("\n".join(rows), "\r\n".join(rows), "\r".join(rows), rows[0] + "\r" + "\n".join(rows[1:])):
+        assert DofTable.from_csv_text(text + "\n").grid.tolist() == [1, 2, 3]

@@ -47,6 +47,40 @@ def test_follower_matrix_factor_fills_less_than_colamd_and_solves_the_same(block
         np.testing.assert_allclose(x, y, rtol=1e-8, atol=1e-10 * np.abs(y).max())
 
 
+@pytest.mark.parametrize("dtype", [float, complex])
+def test_rotations_beside_translations_keep_their_diagonal_pivots(dtype):
+    """A shell's rotation columns have a diagonal far below their coupling to the translations in its
+    units: unscaled, threshold pivoting exchanged most of their rows and lost the nested-dissection fill
+    (a 14,640-DOF cylinder: 20.8 M entries against COLAMD's 9.9 M); scaled to a unit diagonal the pivots
+    stand and the factor fills less than COLAMD's. Real: a follower-like matrix (K + K^g + a nonsymmetric
+    part of 1e-4 of K, shifted); complex: the dynamic stiffness of the same shell near its resonances."""
+    from benchmarks.families import cylinder_shell
+    m = cylinder_shell(20, 30).model
+    K, M, KG = sp.csc_matrix(m.stiffness), sp.csc_matrix(m.mass), m.geometric_stiffness["dead"]
+    rng = np.random.default_rng(0)
+    P = sp.csc_matrix(KG, copy=True)
+    P.data = rng.standard_normal(P.nnz) * 1e-4 * abs(K).max()
+    P = sp.triu(P, 1)
+    K = K + KG + P - 1e-4 * P.T
+    A = sp.csc_matrix((K + 1.0e3 * M) if dtype is float else (K * (1 + 0.02j) - 200.0 ** 2 * M), dtype=dtype)
+    assert abs(A - A.T).max() > 1e-8 * abs(A).max()
+    f = SuperLUFactor(A, symmetric=False)
+    colamd = SuperLUFactor(A, symmetric=False, ordering="colamd")
+    assert f.ordering == "metis" and f.row_exchanges < 0.01 * A.shape[0]
+    assert f.factor_nnz < 0.8 * colamd.factor_nnz and colamd.row_exchanges is None
+    rhs = rng.standard_normal(A.shape[0]).astype(dtype)
+    for transpose in (False, True):
+        assert backward_error(A.T if transpose else A, f.solve(rhs, transpose=transpose), rhs) < 1e-15
+
+
+def test_a_real_factor_solves_a_complex_right_hand_side_in_two_parts(block):
+    A = shifted(block)
+    f = SuperLUFactor(A, symmetric=False)
+    b = np.random.default_rng(6).standard_normal((A.shape[0], 2)) * (1 + 2j)
+    x = f.solve(b)
+    assert np.iscomplexobj(x) and backward_error(A, x, b) < 1e-15
+
+
 def test_small_diagonal_pivots_are_exchanged():
     """A matrix whose diagonal is zero in two rows (and small against its column in two more) cannot be
     factorized on the diagonal: the threshold pivoting exchanges those rows and the solve stays accurate."""

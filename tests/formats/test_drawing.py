@@ -41,3 +41,7 @@ def test_a_field_over_the_csv_limit_is_an_input_error_naming_its_line():
     text = 'g1,g2,g3,g4\n1,2\n"' + "1" * 200_000 + '",2\n'
     with pytest.raises(InputError, match=r"line 3: not a CSV row of grid ids"):
         Drawing.from_csv_text(text)
+
+
+def test_a_lone_carriage_return_ends_a_line():
+    assert Drawing.from_csv_text("g1,g2,g3,g4\r1,2\r2,3,4\r").elements.tolist() == [[1, 2, -1, -1], [2, 3, 4, -1]]

@@ -126,6 +126,28 @@ def test_idempotency_key_returns_same_job(make_client, beam_spec):
     assert c.post("/v1/jobs", json=spec).json()["id"] != a.json()["id"]
 
 
+def test_an_idempotency_key_bound_before_a_new_spec_default_still_returns_its_job(make_client, beam_spec):
+    """A job recorded before a field with a default joined the schema (its spec and hash without the field):
+    the same spec sent again with that key is the same job; a different one is still a conflict."""
+    import hashlib
+    from sqlalchemy import update
+    from jobs import tables as t
+    c = make_client(queue="idle")
+    spec = upload_spec(c, beam_spec)
+    jid = c.post("/v1/jobs", json=spec, headers={"Idempotency-Key": "k-old"}).json()["id"]
+    st = c.app.state.store
+    old = json.loads(json.dumps(st.get_job(jid)["spec"]))
+    old["eigen"].pop("refine")                                  # as recorded before eigen.refine existed
+    old_hash = hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
+    with st.db.writing() as conn:
+        conn.execute(update(t.jobs).where(t.jobs.c.id == jid).values(spec=json.dumps(old)))
+        conn.execute(update(t.idempotency).where(t.idempotency.c.job_id == jid).values(spec_sha256=old_hash))
+    again = c.post("/v1/jobs", json=spec, headers={"Idempotency-Key": "k-old"})
+    assert again.status_code == 202 and again.json()["id"] == jid
+    other = c.post("/v1/jobs", json=dict(spec, name="another"), headers={"Idempotency-Key": "k-old"})
+    assert other.status_code == 409 and other.json()["code"] == "idempotency_conflict"
+
+
 def test_result_409_while_queued_then_cancel(make_client, beam_spec):
     c = make_client(queue="idle")
     r = c.post("/v1/jobs", json=upload_spec(c, beam_spec))
