@@ -60,15 +60,18 @@ def choose_format(fmt: Optional[str], filename: Optional[str]) -> str:
 SYMMETRIC = 1e-12     # max |A - A'| / max |A| up to which an upload is reported "symmetric"
 
 
-def _dense_scan(A) -> tuple[int, float]:
+def _dense_scan(A, label: str) -> tuple[int, float]:
     """nnz and asymmetry max |A - A'| / max |A| of a dense matrix (inf if not square), in row blocks (no
-    full-size temporaries)."""
+    full-size temporaries); an InputError naming the first entry that is not a finite number."""
     import numpy as np
     m, n = A.shape
     rows = max(1, _BLOCK_ENTRIES // max(n, 1))
     nnz, scale = 0, 0.0
     for i in range(0, m, rows):
         blk = A[i:i + rows]
+        if not np.all(np.isfinite(blk)):
+            r, c = np.argwhere(~np.isfinite(blk))[0]
+            _not_finite(label, blk[r, c], i + int(r), int(c))
         nnz += int(np.count_nonzero(blk))
         if blk.size:
             scale = max(scale, float(np.max(np.abs(blk))))
@@ -92,12 +95,25 @@ def _sparse_asymmetry(A) -> float:
     return float(abs(D).max() if D.nnz else 0.0) / float(scale)
 
 
-def describe(A) -> dict:
+def _not_finite(label: str, value, row: int, col: int) -> None:
+    import numpy as np
+    what = "NaN" if np.isnan(value) else "Inf"
+    raise InputError(f"{label}: contains {what} at row {row + 1}, column {col + 1}; a matrix holds finite numbers")
+
+
+def describe(A, label: str) -> dict:
+    """What an upload's listing says of a matrix (shape, nnz, dtype, symmetry); an InputError naming the
+    first entry that is not a finite number (NaN, Inf, or a value beyond double precision read as Inf)."""
+    import numpy as np
     import scipy.sparse as sp
     if sp.issparse(A):
+        if not np.all(np.isfinite(A.data)):
+            coo = A.tocoo()
+            k = int(np.flatnonzero(~np.isfinite(coo.data))[0])
+            _not_finite(label, coo.data[k], int(coo.row[k]), int(coo.col[k]))
         nnz, asym = int(A.nnz), _sparse_asymmetry(A)
     else:
-        nnz, asym = _dense_scan(A)
+        nnz, asym = _dense_scan(A, label)
     return {"kind": "matrix", "shape": [int(A.shape[0]), int(A.shape[1])], "nnz": nnz, "dtype": str(A.dtype),
             "symmetric": bool(asym <= SYMMETRIC), "asymmetry": asym if asym != float("inf") else None,
             "sparse": bool(sp.issparse(A))}
@@ -140,7 +156,7 @@ def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix:
     if not mats:
         raise InputError(f"{label}: the file holds no matrix")
     if fmt != "op4":
-        return [{"name": base, "format": fmt, "stored_format": fmt, **describe(mats[0].matrix),
+        return [{"name": base, "format": fmt, "stored_format": fmt, **describe(mats[0].matrix, label),
                  "source": str(path)}]
     out = []
     for i, m in enumerate(mats):
@@ -154,7 +170,8 @@ def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix:
             np.save(target, np.ascontiguousarray(A), allow_pickle=False)
             stored = "npy"
         out.append({"name": safe_name(m.name, default=f"matrix{i + 1}"), "format": "op4",
-                    "stored_format": stored, "op4_name": m.name, **describe(A), "source": str(target)})
+                    "stored_format": stored, "op4_name": m.name, **describe(A, f"{label} ({m.name})"),
+                    "source": str(target)})
         m.matrix = A = None                 # one matrix's copy at a time
     return out
 

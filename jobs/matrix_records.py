@@ -59,7 +59,11 @@ class MatrixRecords:
         meta = {**meta, "id": mid, "owner": owner, "file": fname, "bytes": target.stat().st_size,
                 "created_at": now()}
         os.replace(tmp_folder, folder)
-        self.insert_matrix(meta)
+        try:
+            self.insert_matrix(meta)
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)        # no file without its record
+            raise
         return meta
 
     def insert_matrix(self, meta: dict) -> bool:

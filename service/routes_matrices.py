@@ -98,10 +98,15 @@ async def upload_matrix(request: Request, who: str = Depends(principal), st: Sto
                                    timeout=settings.inspect_timeout_seconds, mode=settings.inspect_mode,
                                    limiter=getattr(request.app.state, "inspect_limiter", None))
         _room(st, who, up.size, settings.max_stored_bytes)
-        for e in entries:
-            source = e.pop("source")
-            created.append(st.add_matrix(who, {**e, "sha256": up.sha256, "upload_name": up.filename},
-                                         source, move=True))
+        try:
+            for e in entries:
+                source = e.pop("source")
+                created.append(st.add_matrix(who, {**e, "sha256": up.sha256, "upload_name": up.filename},
+                                             source, move=True))
+        except BaseException:
+            for m in created:               # an OP4 file's matrices are stored all or none
+                st.delete_matrix(m["id"])
+            raise
     except InputError as exc:
         raise ApiError(422, "invalid_input", str(exc)) from None
     finally:

@@ -185,7 +185,10 @@ def _read_sparse_npz(path: Path, label: str, headers: dict[str, "_NpyHeader"], m
             raise InputError(f"{label}: sparse matrix shape {shape} is not a 2-D shape within {max_entries}")
         check_bytes(label, f"a sparse {shape[0]} x {shape[1]} matrix with {nnz} stored entries",
                     member_bytes + sparse_bytes(nnz, *shape), limit)
-        return sp.load_npz(path).tocsr()
+        A = sp.load_npz(path)
+        if hasattr(A, "check_format"):      # CSR, CSC, BSR: every index in range, indptr non-decreasing
+            A.check_format(full_check=True)
+        return A.tocsr()
     except InputError:
         raise
     except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:

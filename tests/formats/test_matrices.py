@@ -7,7 +7,7 @@ import pytest
 import scipy.sparse as sp
 
 from freefree.errors import InputError
-from freefree.formats.matrices import read_matrix
+from freefree.formats.matrices import read_matrices, read_matrix
 
 
 def npy_header_only(shape) -> bytes:
@@ -49,3 +49,18 @@ def test_npy_header_is_checked_before_loading(tmp_path):
     p.write_bytes(npy_header_only((100_000, 100_000)))
     with pytest.raises(InputError, match="more than 1000 entries"):
         read_matrix(p, max_entries=1000)
+
+
+@pytest.mark.parametrize("members, message", [
+    (dict(format=b"csr", indices=[0, -1, 2, 3], indptr=[0, 1, 2, 3, 4]), "indices must be >= 0"),
+    (dict(format=b"csr", indices=[0, 10**9, 2, 3], indptr=[0, 1, 2, 3, 4]), "indices must be < 4"),
+    (dict(format=b"csr", indices=[0, 1, 2, 3], indptr=[0, 3, 1, 4, 4]), "indptr must be a non-decreasing"),
+    (dict(format=b"csc", indices=[0, 9, 2, 3], indptr=[0, 1, 2, 3, 4]), "indices must be < 4"),
+])
+def test_sparse_npz_with_indices_out_of_range_is_an_input_error_naming_them(tmp_path, members, message):
+    """A hand-made CSR/CSC whose indices point outside the matrix (a crash of the reader when used)."""
+    path = tmp_path / "bad.npz"
+    np.savez(path, format=np.array(members["format"]), shape=np.array([4, 4]), data=np.ones(4),
+             indices=np.array(members["indices"], dtype=np.int32), indptr=np.array(members["indptr"], dtype=np.int32))
+    with pytest.raises(InputError, match=f"bad.npz: cannot read the sparse .npz \\({message}"):
+        read_matrices(path)

@@ -79,6 +79,36 @@ def test_errors_name_the_upload_not_a_server_path(server, tmp_path):
     assert r.status_code == 422 and "dofs.csv line 3: grid id -1 is not a grid id" in r.json()["message"], r.text
 
 
+def non_finite_matrices(folder: Path) -> dict[str, tuple[Path, str]]:
+    """Files whose values are not all finite numbers, each with the entry its 422 must name."""
+    import scipy.sparse as sp
+    out = {}
+    mtx = folder / "e400.mtx"
+    mtx.write_text("%%MatrixMarket matrix coordinate real general\n2 2 2\n1 1 1.0\n2 1 1e400\n")
+    out["mtx"] = (mtx, "contains Inf at row 2, column 1")
+    npy = folder / "inf.npy"
+    npy.write_bytes(_npy([[1.0, 0.0, 0.0], [0.0, 1.0, np.inf], [0.0, 0.0, 1.0]]))
+    out["npy"] = (npy, "contains Inf at row 2, column 3")
+    npz = folder / "nan.npz"
+    sp.save_npz(npz, sp.csr_matrix(([1.0, np.nan, 2.0], ([0, 1, 2], [0, 2, 2])), shape=(3, 3)))
+    out["npz"] = (npz, "contains NaN at row 2, column 3")
+    op4 = folder / "nan.op4"
+    op4.write_text("       2       2       1       2KAA     1P,5E16.9\n       1       1       2\n"
+                   " 1.000000000E+00             NaN\n       2       1       2\n"
+                   " 0.000000000E+00 1.000000000E+00\n       3       1       1\n 1.000000000E+00\n")
+    out["op4"] = (op4, "contains NaN at row 2, column 1")
+    return out
+
+
+def test_non_finite_matrix_entries_are_422_naming_the_entry_and_leave_nothing_stored(server, tmp_path):
+    stored = Path(server["root"]) / "data" / "matrices"
+    before = set(stored.iterdir()) if stored.is_dir() else set()
+    for fmt, (path, where) in non_finite_matrices(tmp_path).items():
+        r = post_file(server["url"], path)
+        assert r.status_code == 422 and where in r.json()["message"], (fmt, r.text)
+    assert (set(stored.iterdir()) if stored.is_dir() else set()) == before
+
+
 @pytest.mark.parametrize("value", ["NaN", "Infinity", "-Infinity", "1e400"])
 def test_non_finite_numbers_are_422_naming_the_field(server, beam_spec, value):
     with httpx.Client(base_url=server["url"], timeout=30) as c:
