@@ -16,6 +16,7 @@ from typing import Optional, Protocol
 from freefree.checks import INPUT_SYMMETRY_TOL, MUST_BE_SYMMETRIC, is_follower
 from freefree.dofsets import DofTable, describe_dof
 from freefree.errors import InputError
+from freefree.fluids.liquid import condensation_work
 from freefree.formats.drawing import read_drawing
 from jobs.access import owned_matrix
 from jobs.store import Store
@@ -114,9 +115,30 @@ class LocalCatalog:
         return read_dof_table(self._path(where, ref), label=f"{where} ({ref.path})")
 
 
+# a liquid job's mesh may ask for at most this much work (about three minutes on one core of this machine;
+# a cylinder at mesh 30 is 4.7e12, at 40 3.5e13, some twenty minutes and 2 GiB)
+LIQUID_MAX_OPERATIONS = 5e12
+
+
+def check_liquid_mesh(spec: JobSpec) -> None:
+    """A liquid job whose mesh would take more than LIQUID_MAX_OPERATIONS to condense is refused, naming the
+    finest mesh within it."""
+    q = spec.liquid
+    work = condensation_work(q.shape, q.dims, q.fill_height, q.mesh)
+    if work.operations <= LIQUID_MAX_OPERATIONS:
+        return
+    n = q.mesh or 2
+    while n > 2 and condensation_work(q.shape, q.dims, q.fill_height, n).operations > LIQUID_MAX_OPERATIONS:
+        n -= 1
+    raise PreflightError(f"liquid.mesh: {q.mesh} gives {work.describe()}, more than the {LIQUID_MAX_OPERATIONS:.0e} "
+                         f"a liquid job may take; use mesh {n} or coarser")
+
+
 def check_spec(spec: JobSpec, catalog: Catalog, max_frequencies: int) -> None:
     """Raise :class:`PreflightError` (or :class:`InputError`) naming the first thing the spec gets wrong
     about its inputs; see the module docstring."""
+    if spec.type == "liquid":
+        check_liquid_mesh(spec)
     if spec.frf is not None and spec.frf.frequencies.declared_points() > max_frequencies:
         raise PreflightError(f"frf.frequencies: {spec.frf.frequencies.declared_points()} points is more than the "
                              f"configured limit of {max_frequencies} (FREEFREE_MAX_FREQUENCIES)")

@@ -210,13 +210,16 @@ def rotation_gravity_stiffness(mass: float, g: float, s: Sequence[float]) -> np.
     return K
 
 
-def _condensed_energy(H: sp.csr_matrix, F: np.ndarray, m: int, surf_nodes: np.ndarray) -> np.ndarray:
-    """F' H^+ F for compatible fluxes (1'F v = 0), by block elimination of the z levels from the bottom up.
+def _condensed_energy(H: sp.csr_matrix, Bw: np.ndarray, S: np.ndarray, m: int, surf_nodes: np.ndarray) -> np.ndarray:
+    """F' H^+ F for compatible fluxes (1'F v = 0), F = [B_w  P_s S], by block elimination of the z levels
+    from the bottom up.
 
     Nodes are level-major (m per level, the top level is the free surface), so H is block tridiagonal.
-    Below the top only the nw = F.shape[1] - m wall columns of F are nonzero (6 for a rigid tank, 6 per
-    spanned node for a beam tank). One top node is grounded (phi = 0): H is
-    singular (constant potential), and for compatible fluxes the constant does no work.
+    Below the top only the nw wall columns B_w of F are nonzero (6 for a rigid tank, 6 per spanned node for
+    a beam tank); on the top level F is [B_w  S]. F is never formed: it would hold n_nodes x (nw + m)
+    numbers, nearly all zero (19 GB for a cylinder at mesh 40), where the elimination needs a level's at a
+    time. One top node is grounded (phi = 0): H is singular (constant potential), and for compatible fluxes
+    the constant does no work.
     """
     nn = H.shape[0]
     L = nn // m
@@ -224,21 +227,20 @@ def _condensed_energy(H: sp.csr_matrix, F: np.ndarray, m: int, surf_nodes: np.nd
         raise RuntimeError("fluid mesh: nodes are not level-major with the free surface on top")
     H = H.tocsr()
     sl = [slice(k * m, (k + 1) * m) for k in range(L)]
-    nc = F.shape[1]
-    nw = nc - m
+    nw = Bw.shape[1]
+    nc = nw + m
     E = np.zeros((nc, nc))
-    S = H[sl[0], sl[0]].toarray()
-    Fw = F[sl[0], :nw].copy()
+    Sk = H[sl[0], sl[0]].toarray()
+    Fw = Bw[sl[0]].copy()
     for k in range(L - 1):
         up = H[sl[k], sl[k + 1]].toarray()
-        cf = cho_factor(S, lower=True, check_finite=False)
+        cf = cho_factor(Sk, lower=True, check_finite=False)
         Xk = cho_solve(cf, np.hstack([up, Fw]), check_finite=False)
         E[:nw, :nw] += Fw.T @ Xk[:, m:]
-        S = H[sl[k + 1], sl[k + 1]].toarray() - up.T @ Xk[:, :m]
-        Fw = F[sl[k + 1], :nw] - up.T @ Xk[:, m:]
-    Ft = F[sl[L - 1]].copy()
-    Ft[:, :nw] = Fw
+        Sk = H[sl[k + 1], sl[k + 1]].toarray() - up.T @ Xk[:, :m]
+        Fw = Bw[sl[k + 1]] - up.T @ Xk[:, m:]
+    Ft = np.hstack([Fw, S])
     keep = np.arange(1, m)                        # ground the first top node
-    cf = cho_factor(S[np.ix_(keep, keep)], lower=True, check_finite=False)
+    cf = cho_factor(Sk[np.ix_(keep, keep)], lower=True, check_finite=False)
     E += Ft[keep].T @ cho_solve(cf, Ft[keep], check_finite=False)
     return 0.5 * (E + E.T)

@@ -84,6 +84,7 @@ from threadpoolctl import threadpool_limits
 
 from ..dofsets import DofTable
 from ..errors import InputError
+from ..factor import check_memory
 from .elements import (_boundary_faces, _box_mesh, _condensed_energy, _cylinder_mesh, _face_quadrature, _integer,
                        _laplacian, _point, _positive, rigid_columns, rotation_gravity_stiffness)
 
@@ -304,12 +305,69 @@ def _potential_flow(nodes, hexes, per_level, z_top: float, h: float, rho: float,
         np.add.at(S, (np.repeat(tf, 4, axis=1).ravel(), np.tile(tf, (1, 4)).ravel()), blk.ravel())
     S = 0.5 * (S + S.T)
     areas = S.sum(axis=1)
-    F = np.zeros((nn, nw + ns))
-    F[:, :nw] = Bw
-    F[surf_nodes, nw:] = S
+    check_memory(condensation_bytes(nn, ns, nw), f"the potential-flow condensation of a liquid mesh of {nn} "
+                 f"nodes, {ns} on its free surface (use a coarser mesh)")
     with threadpool_limits(limits=1):
-        M_full = rho * _condensed_energy(H, F, per_level, surf_nodes)
+        M_full = rho * _condensed_energy(H, Bw, S, per_level, surf_nodes)
     return M_full, Bw, S, areas, surf_nodes
+
+
+@dataclass(frozen=True)
+class CondensationWork:
+    """What the potential-flow condensation of a tank's liquid mesh costs (:func:`condensation_work`)."""
+    nodes: int
+    surface_nodes: int              # nodes per level: each level's dense blocks are this size
+    levels: int
+    operations: float               # floating-point operations, about
+    bytes: int                      # memory, about
+
+    def describe(self) -> str:
+        return (f"{self.nodes} nodes in {self.levels} levels of {self.surface_nodes} (dense blocks of that size: "
+                f"about {self.operations:.1e} operations and {self.bytes / 2**30:.1f} GiB)")
+
+
+def condensation_work(shape: str, dims, fill_height: float, n: int | None, n_wall: int = 6) -> CondensationWork:
+    """The cost of condensing the liquid of a tank (``shape``, ``dims``, ``fill_height``, mesh ``n`` as in
+    :func:`rigid_tank_liquid`), from the mesh's counts alone, before anything is built (an extreme aspect
+    ratio would make the mesh itself too large to build): per level a Cholesky factor of a dense m x m
+    block and solves with m + n_wall right-hand sides, about (1/3 + 2) m^3 operations, m the nodes per level
+    (the free surface's). A cylinder's m grows as n^2, so its work as n^7: 1.8e12 operations at n = 26
+    (65 s on one core of a 2-core cloud machine), 3.5e13 at n = 40."""
+    dims_f, _, h, _, _, n = _check_tank("liquid", shape, dims, fill_height, 1.0, 1.0, n)
+    if shape == "box":
+        a, b = float(dims_f[0]), float(dims_f[1])
+        nx, ny = (max(2.0, round(min(n * side / min(a, b), COUNT_CAP))) for side in (a, b))
+        per_level, dz_top = (nx + 1) * (ny + 1), 0.5 * min(a / nx, b / ny)
+    else:
+        nt = max(16, 4 * n)
+        per_level, dz_top = 1.0 + n * nt, 0.5 * float(dims_f[0]) / n
+    # counts beyond COUNT_CAP (an absurd aspect ratio or size) are taken as COUNT_CAP: refused all the same
+    per_level, levels = min(per_level, COUNT_CAP), min(1.0 + _layers(h, dz_top), COUNT_CAP)
+    return CondensationWork(int(per_level * levels), int(per_level), int(levels),
+                            levels * (1.0 / 3.0 + 2.0) * per_level ** 3,
+                            condensation_bytes(int(per_level * levels), int(per_level), n_wall))
+
+
+COUNT_CAP = 1e12
+
+
+def _layers(h: float, dz_top: float) -> float:
+    """How many element layers :func:`elements._z_levels` gives a depth h (finest, dz_top, at the surface,
+    growing by 1.25 to at most 3 dz_top): five growing layers (8.21 dz_top in all), then layers of 3 dz_top
+    (within one of the exact count)."""
+    depth = min(h / dz_top, 3.0 * COUNT_CAP) if dz_top > 0 else 3.0 * COUNT_CAP
+    growing = np.cumsum([1.0, 1.25, 1.5625, 1.953125, 2.44140625])
+    if depth <= growing[-1]:
+        return float(np.searchsorted(growing, depth) + 1)
+    return 5.0 + np.ceil((depth - growing[-1]) / 3.0)
+
+
+def condensation_bytes(n_nodes: int, n_surface: int, n_wall: int) -> int:
+    """Memory the potential-flow condensation of a liquid mesh needs, about: the wall fluxes B_w
+    (n_nodes x n_wall), a level's dense blocks and their Cholesky factor (4 of n_surface^2), its right-hand
+    sides (n_surface x (n_surface + n_wall)) and the condensed energy ((n_wall + n_surface)^2), 8 bytes each."""
+    ns, nw = int(n_surface), int(n_wall)
+    return 8 * (int(n_nodes) * nw + 4 * ns * ns + ns * (ns + nw) + (ns + nw) ** 2)
 
 
 def _volume_constraint(M_full, K_full, c_w, areas, sxyz, axis_xy, h: float, nw: int):

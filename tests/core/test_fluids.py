@@ -324,3 +324,18 @@ def test_merge_refuses_a_grid_elsewhere(paper_tank):
     other = rigid_tank_liquid("box", (0.2, 0.2, 0.25), 0.2, RHO, G, n=2, grid_position=(0, 0, 0.1))
     with pytest.raises(InputError, match="grid 1"):
         merge(structure, other)
+
+
+def test_the_work_estimate_counts_the_mesh_it_will_build():
+    """The counts of the estimate (from the parameters alone) against the mesh the builder makes: the nodes
+    per level exactly, the levels within one."""
+    import numpy as np
+    from freefree.fluids.liquid import _check_tank, _tank_mesh, condensation_work
+    for shape, dims, fill, n in (("cylinder", (1.0, 3.0), 2.0, 10), ("cylinder", (0.1, 0.3), 0.15, None),
+                                 ("box", (1.0, 1.0, 3.0), 2.0, 40), ("box", (0.2, 0.3, 0.5), 0.2, None),
+                                 ("box", (3.0, 1.0, 2.0), 0.1, 7)):
+        w = condensation_work(shape, dims, fill, n)
+        dims_f, _, h, rho, _, n_ = _check_tank("t", shape, dims, fill, 1000.0, 9.81, n)
+        nodes, _, per_level, *_ = _tank_mesh(shape, dims_f, h, n_, rho, np.zeros(3))
+        assert w.surface_nodes == per_level
+        assert 0 <= w.levels - nodes.shape[0] // per_level <= 1, (shape, dims, n)

@@ -59,3 +59,28 @@ def test_the_cli_refuses_a_bad_dof_before_it_solves(beam):
     assert out.returncode == 2, out.stderr
     assert "frf.outputs[tip].dof" in out.stderr and "4242" in out.stderr, out.stderr
     assert time.perf_counter() - t0 < 60
+
+
+def liquid_spec(shape, dims, mesh, fill_height=2.0):
+    return parse_spec({"type": "liquid", "name": "tank", "liquid": {
+        "shape": shape, "dims": dims, "fill_height": fill_height, "density": 1000, "gravity": 9.81,
+        **({"mesh": mesh} if mesh is not None else {}), "on_grid": {"grid": 1, "position": [0, 0, 0]}}})
+
+
+def test_a_liquid_mesh_beyond_the_work_limit_is_refused_naming_the_finest_within_it(tmp_path):
+    """A cylinder at mesh 40 would take about 3.5e13 operations (some twenty minutes); refused at once with
+    the finest mesh that fits (30), as is a box of absurd aspect, whose mesh would not even fit in memory;
+    the default meshes and a box at mesh 40 pass."""
+    from freefree.fluids.liquid import condensation_work
+    catalog = LocalCatalog(tmp_path)
+    t0 = time.monotonic()
+    with pytest.raises(PreflightError, match=r"liquid.mesh: 40 gives .* operations .* use mesh 30 or coarser"):
+        check_spec(liquid_spec("cylinder", [1.0, 3.0], 40), catalog, 1000)
+    with pytest.raises(PreflightError, match=r"liquid.mesh: 12 gives"):
+        check_spec(liquid_spec("box", [1.0e6, 1.0e-6, 3.0], 12), catalog, 1000)
+    assert time.monotonic() - t0 < 2.0
+    for shape, dims, mesh in (("cylinder", [1.0, 3.0], None), ("box", [1.0, 1.0, 3.0], None),
+                              ("box", [1.0, 1.0, 3.0], 40), ("cylinder", [1.0, 3.0], 30)):
+        check_spec(liquid_spec(shape, dims, mesh), catalog, 1000)
+    assert condensation_work("cylinder", [1.0, 3.0], 2.0, 31).operations > 5e12
+
