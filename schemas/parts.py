@@ -10,6 +10,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from freefree.dofsets import MAX_GRID_ID
 
 GridId = Annotated[int, Field(ge=1, le=MAX_GRID_ID)]
+# the largest frequency a spec may name, Hz: a structure's dynamics end far below it, and its circular
+# frequency squared (and a response scaled by it) stays far from overflow
+MAX_HZ = 1e6
+Hz = Annotated[float, Field(ge=0, le=MAX_HZ)]
+# a tank's sizes in metres, a liquid's density in kg/m^3, an apparent gravity in m/s^2 (about 1000 g)
+Length = Annotated[float, Field(ge=1e-4, le=1e4)]
 DofRef = tuple[GridId, Annotated[int, Field(ge=0, le=6)]]
 
 
@@ -91,7 +97,7 @@ class ReduceSpec(Strict):
 
     boundary: list[DofRef] = Field(..., min_length=1, description="the b-set (interface DOF)")
     n_modes: Optional[int] = Field(None, ge=0, le=5000, description="fixed-interface modes kept")
-    cutoff_hz: Optional[float] = Field(None, gt=0, description="keep fixed-interface modes up to this "
+    cutoff_hz: Optional[float] = Field(None, gt=0, le=MAX_HZ, description="keep fixed-interface modes up to this "
                                        "frequency (with n_modes: both limits)")
     residual_dofs: list[DofRef] = Field(default_factory=list, description="interior load DOF: one residual "
                                         "vector (modal truncation augmentation) each")
@@ -215,11 +221,11 @@ class LiquidSpec(Strict):
     (freefree.fluids)."""
 
     shape: Literal["box", "cylinder"]
-    dims: list[float] = Field(..., min_length=2, max_length=3, description="box: [a, b, height]; cylinder: "
-                              "[radius, height]")
-    fill_height: float = Field(..., gt=0)
-    density: float = Field(..., gt=0, description="rho, kg/m^3")
-    gravity: float = Field(..., gt=0, description="apparent acceleration a = thrust/mass, m/s^2")
+    dims: list[Length] = Field(..., min_length=2, max_length=3, description="box: [a, b, height]; cylinder: "
+                               "[radius, height]; metres, 1e-4 to 1e4")
+    fill_height: Length
+    density: float = Field(..., gt=0, le=1e5, description="rho, kg/m^3")
+    gravity: float = Field(..., gt=0, le=1e4, description="apparent acceleration a = thrust/mass, m/s^2")
     position: Optional[tuple[float, float, float]] = Field(None, description="the tank's bottom centre; on_grid: "
                                                            "default the grid, on_wall_mesh: default the origin "
                                                            "(on_beam places it by z_bottom and axis_xy)")

@@ -24,7 +24,7 @@ from typing import Annotated, Any, ClassVar, Literal, Optional, Union
 
 from pydantic import Discriminator, Field, Tag, TypeAdapter, field_validator, model_validator
 
-from schemas.parts import DofRef, LiquidSpec, MatrixRef, ModelSpec, Strict, SubstructureSpec
+from schemas.parts import MAX_HZ, DofRef, Hz, LiquidSpec, MatrixRef, ModelSpec, Strict, SubstructureSpec
 
 class ErdSpec(Strict):
     point: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -55,8 +55,9 @@ class EigenSpec(Strict):
     n_modes: int = Field(10, ge=1, le=5000)
     method: Literal["auto", "dense", "lanczos"] = "auto"
     backend: Literal["auto", "pardiso", "superlu"] = "auto"
-    shift_hz: float = Field(1.0, gt=0, description="sigma = 1.25 min(lambda_RR, 0) - (2 pi shift_hz)^2")
-    rigid_tol_hz: float = Field(1e-3, gt=0, description="modes below this frequency are rigid")
+    shift_hz: float = Field(1.0, gt=0, le=MAX_HZ, description="sigma = 1.25 min(lambda_RR, 0) - (2 pi shift_hz)^2")
+    rigid_tol_hz: float = Field(1e-3, gt=0, le=1.0, description="modes below this frequency are rigid (at most "
+                                "1 Hz: a larger tolerance would type pendulum modes rigid and hide their instability)")
     tol: float = Field(0.0, ge=0, description="relative Ritz residual at convergence of the sparse eigen "
                        "solver (0: its default, 1e-12)")
     refine: bool = Field(True, description="follower (nonsymmetric) cases: refine each mode whose eigenvalue "
@@ -76,11 +77,11 @@ class CaseSpec(Strict):
 
 
 class FrequencySpec(Strict):
-    start: Optional[float] = Field(None, ge=0)
-    stop: Optional[float] = Field(None, gt=0)
+    start: Optional[Hz] = None
+    stop: Optional[float] = Field(None, gt=0, le=MAX_HZ)
     count: Optional[int] = Field(None, ge=1)
     spacing: Literal["linear", "log"] = "linear"
-    values: Optional[list[float]] = Field(None, description="explicit frequencies in Hz")
+    values: Optional[list[Hz]] = Field(None, description="explicit frequencies in Hz")
     clustered: bool = Field(False, description="add points clustered about the case's natural frequencies in "
                             "the band (Nastran FREQ3-like), so a lightly damped peak is resolved")
     points_per_mode: int = Field(7, ge=1, le=50)
@@ -124,7 +125,7 @@ class DampingSpec(Strict):
 
 class ExcitationSpec(Strict):
     dof: DofRef
-    amplitude: float = 1.0
+    amplitude: float = Field(1.0, ge=-1e20, le=1e20)
     phase_deg: float = 0.0
 
 

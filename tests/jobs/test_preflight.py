@@ -77,10 +77,43 @@ def test_a_liquid_mesh_beyond_the_work_limit_is_refused_naming_the_finest_within
     with pytest.raises(PreflightError, match=r"liquid.mesh: 40 gives .* operations .* use mesh 30 or coarser"):
         check_spec(liquid_spec("cylinder", [1.0, 3.0], 40), catalog, 1000)
     with pytest.raises(PreflightError, match=r"liquid.mesh: 12 gives"):
-        check_spec(liquid_spec("box", [1.0e6, 1.0e-6, 3.0], 12), catalog, 1000)
+        check_spec(liquid_spec("box", [1.0e4, 1.0e-4, 3.0], 12), catalog, 1000)
     assert time.monotonic() - t0 < 2.0
     for shape, dims, mesh in (("cylinder", [1.0, 3.0], None), ("box", [1.0, 1.0, 3.0], None),
                               ("box", [1.0, 1.0, 3.0], 40), ("cylinder", [1.0, 3.0], 30)):
         check_spec(liquid_spec(shape, dims, mesh), catalog, 1000)
     assert condensation_work("cylinder", [1.0, 3.0], 2.0, 31).operations > 5e12
 
+
+
+@pytest.mark.parametrize("where, value, message", [
+    (("eigen", "rigid_tol_hz"), 1e300, "less than or equal to 1"),
+    (("eigen", "shift_hz"), 1e300, "less than or equal to 1000000"),
+    (("frf", "frequencies", "stop"), 1e300, "less than or equal to 1000000"),
+    (("frf", "frequencies", "values"), [1.0, -2.0], "greater than or equal to 0"),
+    (("frf", "excitation", 0, "amplitude"), 1e308, "less than or equal to 100000000000000000000"),
+])
+def test_numbers_far_outside_a_structures_range_are_refused_naming_the_field(beam, where, value, message):
+    """Finite but absurd values (a rigid tolerance that would type every pendulum mode rigid, frequencies
+    whose squares overflow, an excitation whose response does) are refused by the spec, naming the field."""
+    from pydantic import ValidationError
+    spec = json.loads(json.dumps(beam[1]))
+    spec["frf"] = {"frequencies": {"start": 1.0, "stop": 100.0, "count": 10},
+                   "excitation": [{"dof": [11, 2], "amplitude": 1.0}], "outputs": [{"name": "a", "dof": [11, 2]}]}
+    node = spec
+    for key in where[:-1]:
+        node = node[key]
+    node[where[-1]] = value
+    with pytest.raises(ValidationError, match=message) as err:
+        parse_spec(spec)
+    assert ".".join(str(k) for k in where) in str(err.value).replace(".values.1", ".values")
+
+
+def test_a_tank_beyond_the_physical_range_is_refused_by_the_spec():
+    from pydantic import ValidationError
+    for dims, density, gravity in (([1e300, 3.0], 1000, 9.81), ([1e-300, 3.0], 1000, 9.81),
+                                   ([1.0, 3.0], 1e300, 9.81), ([1.0, 3.0], 1000, 1e300)):
+        with pytest.raises(ValidationError, match=r"liquid\.liquid\.(dims|density|gravity)"):
+            parse_spec({"type": "liquid", "name": "t", "liquid": {
+                "shape": "cylinder", "dims": dims, "fill_height": 1.0, "density": density, "gravity": gravity,
+                "on_grid": {"grid": 1, "position": [0, 0, 0]}}})
