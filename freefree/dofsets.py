@@ -234,7 +234,7 @@ def _plain_rows(body: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     # every row read has at least five cells (a shorter one fails usecols), more than four commas in all is
     # a row with more, and each row starts with two integer literals (so no "1.5" was read as an integer)
     if rows == 0 or xyz.shape[0] != rows or body.count(",") != 4 * rows or \
-            len(_TWO_INTEGERS.findall(body)) != rows:
+            sum(1 for _ in _TWO_INTEGERS.finditer(body)) != rows:
         return None
     grid = ints[:, 0]
     if grid.min() < 1 or grid.max() > MAX_GRID_ID:

@@ -147,7 +147,7 @@ def inspect_file(path: Path, fmt: str, label: str, max_entries: int, out_prefix:
                  "n_elements": n, "nnz": None, "dtype": None, "symmetric": None, "sparse": False,
                  "source": str(path)}]
     if fmt == "csv":
-        dofs = read_dof_table(path, label=label)
+        dofs = read_dof_table(path, label=label, max_bytes=max_bytes)
         n = int(dofs.size)
         return [{"name": base, "format": "csv", "stored_format": "csv", "kind": "dof_table", "shape": [n, 5],
                  "n_dof": n, "nnz": None, "dtype": None, "symmetric": None, "sparse": False,

@@ -354,10 +354,21 @@ def read_csv_text(path: str | os.PathLike, label: str, what: str, max_bytes: int
         raise InputError(f"{label}: not a text CSV file") from None
 
 
-def read_dof_table(path: str | os.PathLike, *, label: str | None = None,
-                   max_bytes: int = 512 * 1024 * 1024) -> DofTable:
+# reading a CSV DOF table takes about this many times its size in memory (its text, numpy's parse, the
+# table and its checks: 750 MB for a 40 MB table of 1.68 M DOF)
+DOF_TABLE_READ_FACTOR = 20
+
+
+def read_dof_table(path: str | os.PathLike, *, label: str | None = None, max_bytes: Optional[int] = None) -> DofTable:
+    """The DOF table of a CSV file, refused (:class:`MatrixTooLarge`) when reading it would need more than the
+    memory budget ``max_bytes`` (default ``FREEFREE_MAX_MATRIX_BYTES``): about DOF_TABLE_READ_FACTOR times
+    its size."""
     label = label or Path(path).name
-    return DofTable.from_csv_text(read_csv_text(path, label, "DOF table (grid,component,x,y,z)", max_bytes),
+    path = Path(path)
+    if path.is_file():
+        check_bytes(label, f"a CSV DOF table of {path.stat().st_size:,} bytes",
+                    DOF_TABLE_READ_FACTOR * path.stat().st_size, _budget(max_bytes))
+    return DofTable.from_csv_text(read_csv_text(path, label, "DOF table (grid,component,x,y,z)", 2**62),
                                   source=label)
 
 

@@ -163,3 +163,16 @@ def test_the_cli_exits_2_on_a_bomb(tmp_path, capsys, monkeypatch):
     assert main(["run", str(spec), "-o", str(tmp_path / "r.json")]) == 2
     err = capsys.readouterr().err
     assert "M.mtx" in err and SETTING in err and f"{LIMIT:,} bytes" in err, err
+
+
+def test_a_dof_table_that_would_take_more_than_the_memory_budget_to_read_is_refused(tmp_path):
+    """Reading a CSV DOF table takes about DOF_TABLE_READ_FACTOR times its size: a table over the budget
+    that leaves is refused before it is read (413 in the service), naming the size and the setting."""
+    from freefree.formats.limits import MatrixTooLarge
+    from freefree.formats.matrices import DOF_TABLE_READ_FACTOR, read_dof_table
+    path = tmp_path / "dofs.csv"
+    path.write_text("grid,component,x,y,z\n" + "".join(f"{g},{c},0,0,{g}\n" for g in range(1, 1001) for c in (1, 2, 3)))
+    size = path.stat().st_size
+    assert read_dof_table(path, max_bytes=DOF_TABLE_READ_FACTOR * size).size == 3000
+    with pytest.raises(MatrixTooLarge, match=r"a CSV DOF table of .* bytes needs .* FREEFREE_MAX_MATRIX_BYTES"):
+        read_dof_table(path, max_bytes=DOF_TABLE_READ_FACTOR * size - 1)
