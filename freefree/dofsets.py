@@ -24,7 +24,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, shown
 
 MAX_GRID_ID = 2 ** 31 - 1            # grid ids are positive 32-bit integers (Nastran: 1 to 99,999,999)
 
@@ -160,7 +160,7 @@ class DofTable:
         names = [h.strip().lower() for h in header]
         expected = ["grid", "component", "x", "y", "z"]
         if names != expected:
-            raise InputError(f"{source}: header is {header}; expected grid,component,x,y,z")
+            raise InputError(f"{source}: header is {shown(header)}; expected grid,component,x,y,z")
         line = _HEADER_LINE.match(text)          # ended by \n or \r\n (a lone \r: the row reader)
         fast = None if line is None else _plain_rows(text[line.end():])
         if fast is not None:
@@ -191,7 +191,7 @@ class DofTable:
                 comp.append(int(row[1]))
                 xyz.append([float(v) for v in row[2:5]])
             except ValueError:
-                raise InputError(f"{source} line {lineno}: cannot read {row} as "
+                raise InputError(f"{source} line {lineno}: cannot read {shown(row)} as "
                                  "integer grid, integer component and three numbers") from None
             if not 1 <= grid[-1] <= MAX_GRID_ID:
                 raise InputError(f"{source} line {lineno}: grid id {grid[-1]} is not a grid id; expected 1 to "

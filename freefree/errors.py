@@ -11,3 +11,10 @@ class InputError(ValueError):
 
 class SolverError(RuntimeError):
     """A numerical solve that could not be completed (singular factor, no convergence)."""
+
+
+def shown(value, limit: int = 120) -> str:
+    """``repr(value)`` for a message, cut to ``limit`` characters with the length said: an error echoes what
+    it refuses, and a hostile input may be megabytes long."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"

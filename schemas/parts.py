@@ -28,7 +28,7 @@ class Strict(BaseModel):
 
 class MatrixRef(Strict):
     path: Optional[str] = Field(None, description="local file (CLI only), relative to the spec's folder")
-    id: Optional[str] = Field(None, description="id of an uploaded matrix (service)")
+    id: Optional[str] = Field(None, max_length=200, description="id of an uploaded matrix (service)")
     name: Optional[str] = Field(None, description="matrix name inside a multi-matrix file (OP4)")
 
     @model_validator(mode="after")

@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from freefree.errors import InputError
+from freefree.errors import InputError, shown
 from schemas.spec_errors import spec_error_location, spec_errors_message
 
 log = logging.getLogger("freefree.service")
@@ -23,7 +23,7 @@ class ApiError(Exception):
 
 
 def not_found(what: str, id_: str) -> ApiError:
-    return ApiError(404, "not_found", f"no {what} with id {id_!r}")
+    return ApiError(404, "not_found", f"no {what} with id {shown(id_)}")
 
 
 def expired(job_id: str, expired_at: str, days: Optional[float]) -> ApiError:

@@ -25,7 +25,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..dofsets import MAX_GRID_ID, csv_rows
-from ..errors import InputError
+from ..errors import InputError, shown
 
 HEADERS = (["g1", "g2", "g3", "g4"], ["grid_a", "grid_b"])
 MAX_BYTES = 256 * 1024 * 1024
@@ -54,7 +54,7 @@ class Drawing:
             raise InputError(f"{source}: empty file; expected a CSV header g1,g2,g3,g4")
         header = [h.strip().lower() for h in first[1]]
         if header not in HEADERS:
-            raise InputError(f"{source}: header is {header}; expected g1,g2,g3,g4 (or grid_a,grid_b)")
+            raise InputError(f"{source}: header is {shown(header)}; expected g1,g2,g3,g4 (or grid_a,grid_b)")
         rows = []
         for lineno, row in rows_read:
             cells = [c.strip() for c in row]
@@ -64,11 +64,11 @@ class Drawing:
                 continue
             if not 2 <= len(cells) <= len(header) or "" in cells:
                 raise InputError(f"{source} line {lineno}: expected 2 to {len(header)} grid ids (a line, a triangle "
-                                 f"or a quad), got {row}")
+                                 f"or a quad), got {shown(row)}")
             try:
                 ids = [int(c) for c in cells]
             except ValueError:
-                raise InputError(f"{source} line {lineno}: cannot read {row} as grid ids") from None
+                raise InputError(f"{source} line {lineno}: cannot read {shown(row)} as grid ids") from None
             if not all(1 <= g <= MAX_GRID_ID for g in ids):
                 raise InputError(f"{source} line {lineno}: grid ids must be 1 to {MAX_GRID_ID}, got {ids}")
             rows.append(ids)

@@ -90,3 +90,13 @@ def test_csv_line_endings_of_every_platform_are_read():
     rows = ["grid,component,x,y,z", "1,1,0,0,0", "2,1,1,0,0", "3,1,2,0,0"]
     for text in ("\n".join(rows), "\r\n".join(rows), "\r".join(rows), rows[0] + "\r" + "\n".join(rows[1:])):
         assert DofTable.from_csv_text(text + "\n").grid.tolist() == [1, 2, 3]
+
+
+def test_an_error_echoes_at_most_a_line_of_what_it_refuses():
+    header = ",".join(f"c{i}" for i in range(100_000))
+    with pytest.raises(InputError) as err:
+        DofTable.from_csv_text(header + "\n1,1,0,0,0\n")
+    assert len(str(err.value)) < 400 and "characters)" in str(err.value)
+    with pytest.raises(InputError) as err:
+        DofTable.from_csv_text("grid,component,x,y,z\n1,1,0,0,0\n2,x" + ",0" * 50_000 + "\n")
+    assert len(str(err.value)) < 400
