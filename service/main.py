@@ -16,7 +16,7 @@ from schemas.errors import ErrorBody
 from jobs.sweep import sweep
 from service import errors, portal, routes_jobs, routes_matrices
 from service.body_limit import BodyLimit
-from worker.celery_app import job_sender, make_celery
+from worker.celery_app import job_sender, job_stopper, make_celery
 
 log = logging.getLogger("freefree.service")
 
@@ -102,6 +102,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     app.state.store.remove_partial_uploads(settings.partial_upload_seconds)
     app.state.celery = make_celery(settings)
     app.state.send_job = job_sender(app.state.celery)       # the one place a job's message is sent from
+    app.state.stop_job = job_stopper(app.state.celery)      # and the one place a cancelled job's tasks end
     errors.install(app)
     app.include_router(routes_matrices.router)
     app.include_router(routes_jobs.router)

@@ -8,13 +8,16 @@ API imports from worker/: it builds the app the messages go through (:func:`make
 """
 from __future__ import annotations
 
-from typing import Optional
+import logging
+from typing import Callable, Optional
 
 from celery import Celery
 
 from jobs.outbox import Enqueue
 from jobs.settings import Settings, get_settings
-from worker.tasks import TASK_NAME, register
+from worker.tasks import TASK_NAME, chunk_task_id, register
+
+log = logging.getLogger("freefree.worker")
 
 
 def broker_config(settings: Settings) -> dict:
@@ -62,6 +65,27 @@ def make_celery(settings: Optional[Settings] = None) -> Celery:
     app.freefree_settings = settings
     register(app)
     return app
+
+
+def job_stopper(app: Celery) -> Callable[[dict], None]:
+    """``stop(record)`` for a job just cancelled: its job task and the chunk tasks of its stage are revoked
+    with ``terminate`` (SIGTERM to the pool process running one, which its pool replaces), so that the
+    worker is free at once rather than when the job's work would have reached its next progress report (a
+    liquid's condensation or an eigen solve reports none for minutes). A process killed so is one of the
+    crashes the store is written to survive; a message of the job delivered later runs nothing (the record
+    says cancelled, and the workers drop revoked ids). A broker that cannot broadcast leaves the job to stop
+    at its next progress report, as before."""
+    def stop(rec: dict) -> None:
+        ids = [rec["id"]]
+        chunks = rec.get("chunks") or {}
+        if chunks.get("of"):
+            ids += [chunk_task_id(rec["id"], chunks.get("kind") or "frf", i) for i in range(int(chunks["of"]))]
+        try:
+            app.control.revoke(ids, terminate=True, signal="SIGTERM")
+        except Exception as exc:  # noqa: BLE001 - the broker away: the job stops at its next report
+            log.warning("job %s: its tasks could not be revoked (%s: %s); it stops at its next progress report",
+                        rec["id"], type(exc).__name__, exc)
+    return stop
 
 
 def job_sender(app: Celery) -> Enqueue:

@@ -20,11 +20,18 @@ TASK_NAME = "freefree.run_job"
 CHUNK_TASK_NAME = "freefree.run_frf_chunk"     # every kind of chunk (the name is older than the others)
 
 
+def chunk_task_id(job_id: str, kind: str, chunk: int) -> str:
+    """The Celery task id of a job's chunk (every message sent for it, resends included): what a cancel
+    revokes."""
+    return f"{job_id}.{kind}.{chunk}"
+
+
 def _chunk_sender(app: Celery, queue: str):
     """The ``dispatch_chunk`` of :mod:`jobs.execute`: (job id, chunk, of n, kind) -> one chunk message on
     ``queue`` (a message without ``kind``, from an earlier release, runs as the job's current stage's)."""
     def dispatch(jid: str, i: int, n: int, kind: str) -> None:
-        app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], kwargs={"kind": kind}, queue=queue)
+        app.send_task(CHUNK_TASK_NAME, args=[jid, i, n], kwargs={"kind": kind}, queue=queue,
+                      task_id=chunk_task_id(jid, kind, i))
     return dispatch
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import io
+import time
 import json
 from pathlib import Path
 
@@ -264,3 +265,25 @@ def test_per_principal_limits_on_active_jobs_and_stored_bytes(make_client, beam_
     r = upload(small, beam_spec.parent / "beam" / "M.mtx", carol)
     assert r.status_code == 403 and r.json()["code"] == "quota_exceeded", r.text
     assert "past the stored-bytes limit of 3000" in r.json()["message"]
+
+
+def test_cancelling_a_running_job_frees_its_worker_at_once(make_client, redis_worker, beam_spec):
+    """A liquid whose condensation runs for about 30 s with no progress report in between is cancelled once
+    it runs: the pool process computing it is terminated and the worker (one process) runs the next job at
+    once, not after the condensation; the cancelled job stays cancelled."""
+    c = make_client()
+    slow = {"type": "liquid", "name": "slow", "liquid": {
+        "shape": "cylinder", "dims": [1.0, 3.0], "fill_height": 2.0, "density": 1000, "gravity": 9.81,
+        "mesh": 24, "on_grid": {"grid": 1, "position": [0, 0, 0]}}}
+    jid = c.post("/v1/jobs", json=slow).json()["id"]
+    t0 = time.monotonic()
+    while c.get(f"/v1/jobs/{jid}").json()["status"] != "running":
+        assert time.monotonic() - t0 < 60, "the slow job never started"
+        time.sleep(0.1)
+    time.sleep(1.0)                                       # inside its condensation
+    t0 = time.monotonic()
+    assert c.post(f"/v1/jobs/{jid}/cancel").json()["status"] == "cancelled"
+    quick = c.post("/v1/jobs", json=upload_spec(c, beam_spec)).json()["id"]
+    assert wait_job(c, quick, timeout=90)["status"] == "succeeded"
+    assert time.monotonic() - t0 < 15, time.monotonic() - t0
+    assert c.get(f"/v1/jobs/{jid}").json()["status"] == "cancelled"
