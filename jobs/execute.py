@@ -34,9 +34,9 @@ from jobs.inputs import input_sha256, store_resolver
 from jobs.lifecycle import StartAction
 from jobs.reductions import KeptReductions, Reductions
 from jobs.runners import join_case_chunks, join_chunks, run_job, to_json_ready
-from jobs.status import JobStatus
+from jobs.status import STORING_TYPES, JobStatus
 from jobs.store import Store
-from jobs.stored import STORING_TYPES, finish_stored, store_cb_files
+from jobs.stored import finish_stored, store_cb_files
 from jobs.translate import part_hashes, parts_reduced_in_job, reduce_job_part, reduction_key
 from schemas.spec import JobSpec, parse_spec
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import os
 import re
 import signal
@@ -71,7 +72,7 @@ def _dense_scan(A, label: str) -> tuple[int, float]:
         blk = A[i:i + rows]
         if not np.all(np.isfinite(blk)):
             r, c = np.argwhere(~np.isfinite(blk))[0]
-            _not_finite(label, blk[r, c], i + int(r), int(c))
+            _refuse_non_finite(label, blk[r, c], i + int(r), int(c))
         nnz += int(np.count_nonzero(blk))
         if blk.size:
             scale = max(scale, float(np.max(np.abs(blk))))
@@ -95,7 +96,7 @@ def _sparse_asymmetry(A) -> float:
     return float(abs(D).max() if D.nnz else 0.0) / float(scale)
 
 
-def _not_finite(label: str, value, row: int, col: int) -> None:
+def _refuse_non_finite(label: str, value, row: int, col: int) -> None:
     import numpy as np
     what = "NaN" if np.isnan(value) else "Inf"
     raise InputError(f"{label}: contains {what} at row {row + 1}, column {col + 1}; a matrix holds finite numbers")
@@ -110,12 +111,12 @@ def describe(A, label: str) -> dict:
         if not np.all(np.isfinite(A.data)):
             coo = A.tocoo()
             k = int(np.flatnonzero(~np.isfinite(coo.data))[0])
-            _not_finite(label, coo.data[k], int(coo.row[k]), int(coo.col[k]))
+            _refuse_non_finite(label, coo.data[k], int(coo.row[k]), int(coo.col[k]))
         nnz, asym = int(A.nnz), _sparse_asymmetry(A)
     else:
         nnz, asym = _dense_scan(A, label)
     return {"kind": "matrix", "shape": [int(A.shape[0]), int(A.shape[1])], "nnz": nnz, "dtype": str(A.dtype),
-            "symmetric": bool(asym <= SYMMETRIC), "asymmetry": asym if asym != float("inf") else None,
+            "symmetric": bool(asym <= SYMMETRIC), "asymmetry": asym if math.isfinite(asym) else None,
             "sparse": bool(sp.issparse(A))}
 
 

@@ -17,13 +17,14 @@ from __future__ import annotations
 import datetime as _dt
 import enum
 import logging
+import shutil
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
 from jobs.chunks import ChunkKind, Split, chunk_kind, chunks_overdue, chunks_waiting
 from jobs.clock import now, parse_time
 from jobs.outbox import Enqueue, send
-from jobs.status import ACTIVE, TERMINAL, JobStatus, Outbox
+from jobs.status import ACTIVE, STORING_TYPES, TERMINAL, JobStatus, Outbox
 from jobs.store import Change, Changed, Store, chunk_progress, runner_dead
 
 log = logging.getLogger("freefree.lifecycle")
@@ -148,6 +149,18 @@ def cancel(store: Store, job_id: str) -> Optional[dict]:
     return store.change_job(job_id, Change(ACTIVE, {
         "status": JobStatus.CANCELLED.value, "finished_at": now(),
         "error": {"code": "cancelled", "message": "cancelled by the client"}})).record
+
+
+def drop_unfinished_files(store: Store, rec: dict) -> None:
+    """What a job that ended without a result may have left, dropped: its chunks' partial results, its
+    mode-shape downloads, its work folder and the matrices a reduce or liquid job stored. For a cancelled
+    job whose worker process was terminated (:func:`worker.celery_app.job_stopper`): that process's own
+    clean-up never ran."""
+    store.drop_partials(rec["id"])
+    store.drop_shapes(rec["id"])
+    shutil.rmtree(store.uploads / f"{rec['id']}.out", ignore_errors=True)
+    if (rec.get("spec") or {}).get("type") in STORING_TYPES:
+        store.drop_job_matrices(rec["owner"], rec["id"])
 
 
 # -- lost workers ---------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from typing import Optional, Protocol
 from freefree.checks import INPUT_SYMMETRY_TOL, MUST_BE_SYMMETRIC, is_follower
 from freefree.dofsets import DofTable, describe_dof
 from freefree.errors import InputError
-from freefree.fluids.liquid import condensation_work
+from freefree.fluids.liquid import DEFAULT_MESH, condensation_work, limits_text
 from freefree.formats.drawing import read_drawing
 from jobs.access import owned_matrix
 from jobs.store import Store
@@ -115,23 +115,27 @@ class LocalCatalog:
         return read_dof_table(self._path(where, ref), label=f"{where} ({ref.path})")
 
 
-# a liquid job's mesh may ask for at most this much work (about three minutes on one core of this machine;
-# a cylinder at mesh 30 is 4.7e12, at 40 3.5e13, some twenty minutes and 2 GiB)
-LIQUID_MAX_OPERATIONS = 5e12
-
-
 def check_liquid_mesh(spec: JobSpec) -> None:
-    """A liquid job whose mesh would take more than LIQUID_MAX_OPERATIONS to condense is refused, naming the
-    finest mesh within it."""
+    """A liquid job whose mesh would be too large or too slow to condense
+    (:attr:`freefree.fluids.liquid.CondensationWork.too_large`, a wall mesh's wall columns counted) is
+    refused, naming the finest mesh within the limits. A beam tank's wall columns (6 per beam
+    node in the tank) are counted when its beam is read; the builder checks them again before it builds."""
     q = spec.liquid
-    work = condensation_work(q.shape, q.dims, q.fill_height, q.mesh)
-    if work.operations <= LIQUID_MAX_OPERATIONS:
+
+    def work(n: int | None):
+        rigid = condensation_work(q.shape, q.dims, q.fill_height, n)
+        return rigid if q.on_wall_mesh is None else \
+            condensation_work(q.shape, q.dims, q.fill_height, n, n_wall=3 * rigid.wall_nodes)
+    given = work(q.mesh)
+    if not given.too_large:
         return
-    n = q.mesh or 2
-    while n > 2 and condensation_work(q.shape, q.dims, q.fill_height, n).operations > LIQUID_MAX_OPERATIONS:
+    n = q.mesh or DEFAULT_MESH[q.shape]
+    while n > 2 and work(n).too_large:
         n -= 1
-    raise PreflightError(f"liquid.mesh: {q.mesh} gives {work.describe()}, more than the {LIQUID_MAX_OPERATIONS:.0e} "
-                         f"a liquid job may take; use mesh {n} or coarser")
+    hint = f"use mesh {n} or coarser" if not work(n).too_large else \
+        "even mesh 2 is too large: the tank's proportions ask for too many elements"
+    raise PreflightError(f"liquid.mesh: {q.mesh if q.mesh is not None else 'the default'} gives "
+                         f"{given.describe()}, more than a liquid may take ({limits_text()}); {hint}")
 
 
 def check_spec(spec: JobSpec, catalog: Catalog, max_frequencies: int) -> None:

@@ -17,6 +17,7 @@ class JobStatus(str, enum.Enum):
 
 TERMINAL = (JobStatus.SUCCEEDED.value, JobStatus.FAILED.value, JobStatus.CANCELLED.value)
 ACTIVE = (JobStatus.QUEUED.value, JobStatus.RUNNING.value)
+STORING_TYPES = ("reduce", "liquid")      # job types whose results are new stored matrices
 
 
 class Outbox(str, enum.Enum):

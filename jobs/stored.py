@@ -15,7 +15,6 @@ from jobs.access import check_room
 from jobs.inspect import inspect_file
 from jobs.store import Store
 
-STORING_TYPES = ("reduce", "liquid")      # job types whose results are new stored matrices
 
 
 def cb_files(cb: CBModel, folder: Path) -> dict[str, Path]:

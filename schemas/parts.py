@@ -14,8 +14,11 @@ GridId = Annotated[int, Field(ge=1, le=MAX_GRID_ID)]
 # frequency squared (and a response scaled by it) stays far from overflow
 MAX_HZ = 1e6
 Hz = Annotated[float, Field(ge=0, le=MAX_HZ)]
-# a tank's sizes in metres, a liquid's density in kg/m^3, an apparent gravity in m/s^2 (about 1000 g)
+# a tank's sizes in metres (a tank's density and gravity have their bounds at their fields)
 Length = Annotated[float, Field(ge=1e-4, le=1e4)]
+# a coordinate of a point in the basic frame, metres
+Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
+Point = tuple[Coordinate, Coordinate, Coordinate]
 DofRef = tuple[GridId, Annotated[int, Field(ge=0, le=6)]]
 
 
@@ -198,15 +201,15 @@ class OnGridSpec(Strict):
     """Coupling (1): a rigid tank riding on one structural grid (its 6 DOF are the w set)."""
 
     grid: GridId
-    position: tuple[float, float, float] = Field(..., description="where the grid is (basic)")
+    position: Point = Field(..., description="where the grid is (basic)")
 
 
 class OnBeamSpec(Strict):
     """Coupling (2): the tank's wall moves with the cross-sections of a beam along z."""
 
     dof_table: MatrixRef = Field(..., description="the beam's DOF table (consecutive nodes are its elements)")
-    z_bottom: float = Field(..., description="height of the tank's flat bottom")
-    axis_xy: Optional[tuple[float, float]] = Field(None, description="tank axis (default: the beam axis)")
+    z_bottom: Coordinate = Field(..., description="height of the tank's flat bottom")
+    axis_xy: Optional[tuple[Coordinate, Coordinate]] = Field(None, description="tank axis (default: the beam axis)")
 
 
 class OnWallMeshSpec(Strict):
@@ -226,7 +229,7 @@ class LiquidSpec(Strict):
     fill_height: Length
     density: float = Field(..., gt=0, le=1e5, description="rho, kg/m^3")
     gravity: float = Field(..., gt=0, le=1e4, description="apparent acceleration a = thrust/mass, m/s^2")
-    position: Optional[tuple[float, float, float]] = Field(None, description="the tank's bottom centre; on_grid: "
+    position: Optional[Point] = Field(None, description="the tank's bottom centre; on_grid: "
                                                            "default the grid, on_wall_mesh: default the origin "
                                                            "(on_beam places it by z_bottom and axis_xy)")
     mesh: Optional[int] = Field(None, ge=2, le=40, description="elements across (default: 1 % on the first "
@@ -235,7 +238,7 @@ class LiquidSpec(Strict):
     on_grid: Optional[OnGridSpec] = None
     on_beam: Optional[OnBeamSpec] = None
     on_wall_mesh: Optional[OnWallMeshSpec] = None
-    erd_point: Optional[tuple[float, float, float]] = Field(
+    erd_point: Optional[Point] = Field(
         None, description="ERD point of the analyses that will use the liquid: with it the job also delivers the "
         "ERD-form stiffness (K_rr about that point; for a wall mesh also the rotation-wall coupling); required "
         "for on_wall_mesh")

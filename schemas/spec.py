@@ -24,10 +24,10 @@ from typing import Annotated, Any, ClassVar, Literal, Optional, Union
 
 from pydantic import Discriminator, Field, Tag, TypeAdapter, field_validator, model_validator
 
-from schemas.parts import MAX_HZ, DofRef, Hz, LiquidSpec, MatrixRef, ModelSpec, Strict, SubstructureSpec
+from schemas.parts import MAX_HZ, DofRef, Hz, LiquidSpec, MatrixRef, ModelSpec, Point, Strict, SubstructureSpec
 
 class ErdSpec(Strict):
-    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    point: Point = (0.0, 0.0, 0.0)
     components: list[int] = Field(default_factory=lambda: [1, 2, 3, 4, 5, 6], min_length=1, max_length=6)
     cset: list[DofRef] = Field(..., min_length=1, description="DOF fixed to the rigid reference frame")
 
@@ -76,6 +76,10 @@ class CaseSpec(Strict):
     control: Optional[bool] = Field(None, description="default: control.enabled")
 
 
+# a damping ratio or loss factor at most this (10: ten times critical, far past any structure's)
+MAX_DAMPING = 10.0
+
+
 class FrequencySpec(Strict):
     start: Optional[Hz] = None
     stop: Optional[float] = Field(None, gt=0, le=MAX_HZ)
@@ -105,10 +109,12 @@ class FrequencySpec(Strict):
 
 
 class DampingSpec(Strict):
-    modal: Optional[float] = Field(None, ge=0, description="constant modal damping ratio zeta")
-    table: Optional[list[tuple[float, float]]] = Field(None, description="[[f_hz, zeta], ...], interpolated")
-    per_mode: Optional[list[float]] = Field(None, description="zeta of each mode, in mode order")
-    structural: Optional[float] = Field(None, ge=0, description="structural (hysteretic) damping g")
+    modal: Optional[float] = Field(None, ge=0, le=MAX_DAMPING, description="constant modal damping ratio zeta")
+    table: Optional[list[tuple[Hz, Annotated[float, Field(ge=0, le=MAX_DAMPING)]]]] = Field(
+        None, description="[[f_hz, zeta], ...], interpolated")
+    per_mode: Optional[list[Annotated[float, Field(ge=0, le=MAX_DAMPING)]]] = Field(
+        None, description="zeta of each mode, in mode order")
+    structural: Optional[float] = Field(None, ge=0, le=MAX_DAMPING, description="structural (hysteretic) damping g")
     viscous: bool = Field(False, description="use the model's viscous damping matrix (model.damping)")
 
     @model_validator(mode="after")

@@ -48,6 +48,8 @@ def spec_errors_message(errors: Sequence[dict], limit: int = 3) -> str:
     def line(e: dict) -> str:
         loc = where(e)
         text = ".".join(loc) or "spec"
+        if len(text) > 200:                 # an unknown key may be megabytes long
+            text = text[:200] + f"... ({len(text):,} characters)"
         if e.get("type") == "extra_forbidden" and loc:
             close = difflib.get_close_matches(loc[-1], field_names_at(loc[:-1]), n=1, cutoff=0.6)
             return f"{text}: unknown field" + (f" (did you mean {close[0]!r}?)" if close else "")

@@ -365,7 +365,7 @@ def cancel_job(job_id: str, request: Request, background: BackgroundTasks, who: 
     if rec is None:                             # its record went (retention) between the two reads
         raise not_found("job", job_id)
     if rec["status"] == JobState.CANCELLED.value:  # the processes computing it end now, after the answer
-        background.add_task(request.app.state.stop_job, rec)
+        background.add_task(request.app.state.stop_job, st, rec)
     if rec.get("notify_state") == "pending":     # its webhook, after the answer (the sweeper if this dies)
         background.add_task(webhooks.deliver_quietly, st, request.app.state.settings, job_id)
     if rec["status"] in (JobState.SUCCEEDED.value, JobState.FAILED.value):

@@ -9,15 +9,20 @@ API imports from worker/: it builds the app the messages go through (:func:`make
 from __future__ import annotations
 
 import logging
+import time
 from typing import Callable, Optional
 
 from celery import Celery
 
+from jobs.chunks import chunk_kind
+from jobs.lifecycle import drop_unfinished_files
 from jobs.outbox import Enqueue
 from jobs.settings import Settings, get_settings
+from jobs.store import Store
 from worker.tasks import TASK_NAME, chunk_task_id, register
 
 log = logging.getLogger("freefree.worker")
+STOP_GRACE_SECONDS = 2.0        # from a cancel's revoke to the clean-up of what the terminated processes left
 
 
 def broker_config(settings: Settings) -> dict:
@@ -67,24 +72,32 @@ def make_celery(settings: Optional[Settings] = None) -> Celery:
     return app
 
 
-def job_stopper(app: Celery) -> Callable[[dict], None]:
-    """``stop(record)`` for a job just cancelled: its job task and the chunk tasks of its stage are revoked
+def job_stopper(app: Celery) -> Callable[[Store, dict], None]:
+    """``stop(store, record)`` for a job just cancelled: its job task and the chunk tasks of its stage are revoked
     with ``terminate`` (SIGTERM to the pool process running one, which its pool replaces), so that the
     worker is free at once rather than when the job's work would have reached its next progress report (a
-    liquid's condensation or an eigen solve reports none for minutes). A process killed so is one of the
-    crashes the store is written to survive; a message of the job delivered later runs nothing (the record
-    says cancelled, and the workers drop revoked ids). A broker that cannot broadcast leaves the job to stop
-    at its next progress report, as before."""
-    def stop(rec: dict) -> None:
+    liquid's condensation or an eigen solve reports none for minutes); STOP_GRACE_SECONDS later the files
+    such a process left are dropped (:func:`jobs.execute.drop_unfinished_files`). A process killed so is
+    one of the crashes the store is written to survive; a message of the job delivered later runs nothing
+    (the record says cancelled, and the workers drop revoked ids). A broker that cannot broadcast leaves the
+    job to stop at its next progress report, which cleans up after itself.
+
+    Celery's documentation warns that terminate signals the process, which may have moved on to another
+    task between the revoke's send and its arrival; a job killed so by mistake is redelivered (its record
+    still running) and loses one of its attempts, nothing else."""
+    def stop(store: Store, rec: dict) -> None:
         ids = [rec["id"]]
-        chunks = rec.get("chunks") or {}
-        if chunks.get("of"):
-            ids += [chunk_task_id(rec["id"], chunks.get("kind") or "frf", i) for i in range(int(chunks["of"]))]
+        if (rec.get("chunks") or {}).get("of"):
+            kind = chunk_kind(rec).value
+            ids += [chunk_task_id(rec["id"], kind, i) for i in range(int(rec["chunks"]["of"]))]
         try:
             app.control.revoke(ids, terminate=True, signal="SIGTERM")
         except Exception as exc:  # noqa: BLE001 - the broker away: the job stops at its next report
             log.warning("job %s: its tasks could not be revoked (%s: %s); it stops at its next progress report",
                         rec["id"], type(exc).__name__, exc)
+            return
+        time.sleep(STOP_GRACE_SECONDS)          # the terminated processes gone, what they left goes
+        drop_unfinished_files(store, rec)
     return stop
 
 

@@ -85,6 +85,7 @@ from threadpoolctl import threadpool_limits
 from ..dofsets import DofTable
 from ..errors import InputError
 from ..factor import check_memory
+from ..formats.limits import default_max_matrix_bytes
 from .elements import (_boundary_faces, _box_mesh, _condensed_energy, _cylinder_mesh, _face_quadrature, _integer,
                        _laplacian, _point, _positive, rigid_columns, rotation_gravity_stiffness)
 
@@ -243,13 +244,15 @@ def _check_tank(who: str, shape, dims, fill_height, rho, g, n):
         raise InputError(f"{who}: fill_height {h} is above the tank (height {height})")
     rho = _positive("rho (density)", rho, who)
     g = _positive("g (gravity)", g, who)
-    n = _integer("n (mesh density)", 12 if shape == "box" and n is None else 10 if n is None else n, 2, who)
+    n = _integer("n (mesh density)", DEFAULT_MESH[shape] if n is None else n, 2, who)
     return dims_f, height, h, rho, g, n
 
 
 def _tank_mesh(shape: str, dims_f, h: float, n: int, rho: float, pos: np.ndarray):
     """Mesh (bottom centre at ``pos``), volume, mass, c.g., rigid inertia about the c.g. and the liquid
-    section's area and centroidal second moments (A, [[Ixx, Ixy], [Ixy, Iyy]] of x^2, y^2 over the section)."""
+    section's area and centroidal second moments (A, [[Ixx, Ixy], [Ixy, Iyy]] of x^2, y^2 over the section);
+    a mesh beyond what a liquid may take is refused before it is built."""
+    _tank_work(shape, dims_f, h, n, 6).checked("liquid")
     if shape == "box":
         a, b = dims_f[0], dims_f[1]
         nodes, hexes, per_level = _box_mesh(a, b, h, n)
@@ -294,10 +297,10 @@ def _potential_flow(nodes, hexes, per_level, z_top: float, h: float, rho: float,
     ns = surf_nodes.size
     spos = np.full(nodes.shape[0], -1)
     spos[surf_nodes] = np.arange(ns)
-    nn = nodes.shape[0]
     S = np.zeros((ns, ns))
     wall = faces[~top]
     tf = spos[faces[top]]
+    mesh_work(nodes, per_level, nw).checked("liquid")
     Bw = (flux or _motion_flux(motion, nw))(nodes, wall)
     for N, x, ndA in _face_quadrature(nodes, faces[top]):
         dA = ndA[:, 2]
@@ -305,50 +308,102 @@ def _potential_flow(nodes, hexes, per_level, z_top: float, h: float, rho: float,
         np.add.at(S, (np.repeat(tf, 4, axis=1).ravel(), np.tile(tf, (1, 4)).ravel()), blk.ravel())
     S = 0.5 * (S + S.T)
     areas = S.sum(axis=1)
-    check_memory(condensation_bytes(nn, ns, nw), f"the potential-flow condensation of a liquid mesh of {nn} "
-                 f"nodes, {ns} on its free surface (use a coarser mesh)")
     with threadpool_limits(limits=1):
         M_full = rho * _condensed_energy(H, Bw, S, per_level, surf_nodes)
     return M_full, Bw, S, areas, surf_nodes
 
 
+# elements across the smaller horizontal side (box) or radial elements (cylinder) when a tank names none
+DEFAULT_MESH = {"box": 12, "cylinder": 10}
+# what a liquid's potential-flow condensation may take: nodes (building the mesh takes about 19 us and 2 KB
+# each) and operations (1e13: a cylinder at mesh 30, about three minutes on one core of a 2-core cloud
+# machine); beyond, the mesh is refused as an input error naming its size
+MAX_LIQUID_NODES = 1_000_000
+MAX_CONDENSATION_OPERATIONS = 1e13
+# counts beyond this (an absurd aspect ratio or size) are taken as this: refused all the same
+COUNT_CAP = 1e12
+
+
 @dataclass(frozen=True)
 class CondensationWork:
-    """What the potential-flow condensation of a tank's liquid mesh costs (:func:`condensation_work`)."""
+    """What the potential-flow condensation of a liquid mesh costs (:func:`condensation_work`)."""
     nodes: int
     surface_nodes: int              # nodes per level: each level's dense blocks are this size
     levels: int
+    wall_nodes: int                 # nodes on the wet walls (the bottom level and the side walls)
+    wall_columns: int               # the w set's columns of F
     operations: float               # floating-point operations, about
     bytes: int                      # memory, about
 
     def describe(self) -> str:
-        return (f"{self.nodes} nodes in {self.levels} levels of {self.surface_nodes} (dense blocks of that size: "
-                f"about {self.operations:.1e} operations and {self.bytes / 2**30:.1f} GiB)")
+        return (f"{self.nodes:,} nodes in {self.levels:,} levels of {self.surface_nodes:,}, {self.wall_columns:,} "
+                f"wall columns (about {self.operations:.1e} operations and {self.bytes / 2**30:.1f} GiB)")
+
+    @property
+    def too_large(self) -> bool:
+        """More nodes or operations than a liquid may take, or more memory than the budget
+        (``FREEFREE_MAX_MATRIX_BYTES``, the one an input matrix has)."""
+        return self.nodes > MAX_LIQUID_NODES or self.operations > MAX_CONDENSATION_OPERATIONS or \
+            self.bytes > default_max_matrix_bytes()
+
+    def checked(self, what: str) -> "CondensationWork":
+        """Itself, or an InputError (over the limits) or SolverError (over the memory available)."""
+        if self.too_large:
+            raise InputError(f"{what}: the liquid mesh gives {self.describe()}, more than a liquid may take "
+                             f"({limits_text()}); use a coarser mesh")
+        check_memory(self.bytes, f"the potential-flow condensation of a liquid mesh of {self.nodes:,} nodes")
+        return self
 
 
-def condensation_work(shape: str, dims, fill_height: float, n: int | None, n_wall: int = 6) -> CondensationWork:
+def limits_text() -> str:
+    """The limits of :attr:`CondensationWork.too_large`, for a message."""
+    return (f"{MAX_LIQUID_NODES:,} nodes, {MAX_CONDENSATION_OPERATIONS:.0e} operations, "
+            f"{default_max_matrix_bytes() / 2**30:.1f} GiB: FREEFREE_MAX_MATRIX_BYTES")
+
+
+def _work(per_level: float, levels: float, wall_nodes: float, n_wall: float) -> CondensationWork:
+    """The cost of a level-by-level condensation (:func:`elements._condensed_energy`) of ``levels`` levels of
+    m = ``per_level`` nodes with nw = ``n_wall`` wall columns: per level a Cholesky factor of the dense m x m
+    block (m^3 / 3), solves with m + nw right-hand sides (2 m^2 (m + nw)), the next level's update
+    (2 m^3 + 2 m^2 nw) and the wall block's (2 m nw^2): L (4.33 m^3 + 4 m^2 nw + 2 m nw^2). Memory: B_w and
+    the wall motion it is made from (about 4 n_nodes nw), a level's blocks and factor, the condensed energy."""
+    m, L, nw = (min(float(v), COUNT_CAP) for v in (per_level, levels, n_wall))
+    nodes = m * L
+    ops = L * ((1.0 / 3.0 + 4.0) * m ** 3 + 4.0 * m * m * nw + 2.0 * m * nw * nw)
+    mem = 8.0 * (4.0 * nodes * nw + 4.0 * m * m + m * (m + nw) + (m + nw) ** 2)
+    return CondensationWork(int(nodes), int(m), int(L), int(min(wall_nodes, COUNT_CAP)), int(nw), ops,
+                            int(min(mem, 2.0 ** 62)))
+
+
+def condensation_work(shape: str, dims, fill_height: float, n: int | None, n_wall: int | None = None) -> CondensationWork:
     """The cost of condensing the liquid of a tank (``shape``, ``dims``, ``fill_height``, mesh ``n`` as in
     :func:`rigid_tank_liquid`), from the mesh's counts alone, before anything is built (an extreme aspect
-    ratio would make the mesh itself too large to build): per level a Cholesky factor of a dense m x m
-    block and solves with m + n_wall right-hand sides, about (1/3 + 2) m^3 operations, m the nodes per level
-    (the free surface's). A cylinder's m grows as n^2, so its work as n^7: 1.8e12 operations at n = 26
-    (65 s on one core of a 2-core cloud machine), 3.5e13 at n = 40."""
+    ratio would make the mesh itself too large to build): :func:`_work` with the nodes per level (the free
+    surface's), the levels of the graded vertical mesh and ``n_wall`` wall columns (default 6, a rigid
+    tank; a wall mesh has 3 per wall node, ``wall_nodes``; a beam tank 6 per beam node in the tank). A
+    cylinder's m grows as n^2, so its work as n^7."""
     dims_f, _, h, _, _, n = _check_tank("liquid", shape, dims, fill_height, 1.0, 1.0, n)
+    return _tank_work(shape, dims_f, h, n, 6 if n_wall is None else n_wall)
+
+
+def _tank_work(shape: str, dims_f, h: float, n: int, n_wall: int) -> CondensationWork:
+    """:func:`condensation_work` of checked tank parameters (the liquid depth h, the mesh n)."""
     if shape == "box":
         a, b = float(dims_f[0]), float(dims_f[1])
         nx, ny = (max(2.0, round(min(n * side / min(a, b), COUNT_CAP))) for side in (a, b))
-        per_level, dz_top = (nx + 1) * (ny + 1), 0.5 * min(a / nx, b / ny)
+        per_level, perimeter, dz_top = (nx + 1) * (ny + 1), 2.0 * (nx + ny), 0.5 * min(a / nx, b / ny)
     else:
         nt = max(16, 4 * n)
-        per_level, dz_top = 1.0 + n * nt, 0.5 * float(dims_f[0]) / n
-    # counts beyond COUNT_CAP (an absurd aspect ratio or size) are taken as COUNT_CAP: refused all the same
-    per_level, levels = min(per_level, COUNT_CAP), min(1.0 + _layers(h, dz_top), COUNT_CAP)
-    return CondensationWork(int(per_level * levels), int(per_level), int(levels),
-                            levels * (1.0 / 3.0 + 2.0) * per_level ** 3,
-                            condensation_bytes(int(per_level * levels), int(per_level), n_wall))
+        per_level, perimeter, dz_top = 1.0 + n * nt, float(nt), 0.5 * float(dims_f[0]) / n
+    layers = _layers(h, dz_top)
+    return _work(per_level, 1.0 + layers, per_level + perimeter * layers, n_wall)
 
 
-COUNT_CAP = 1e12
+def mesh_work(nodes: np.ndarray, per_level: int, n_wall: int) -> CondensationWork:
+    """:func:`_work` of a mesh built (the nodes level-major, ``per_level`` each) with ``n_wall`` wall
+    columns: checked before the wall fluxes are made."""
+    levels = nodes.shape[0] // max(int(per_level), 1)
+    return _work(per_level, levels, 0, n_wall)
 
 
 def _layers(h: float, dz_top: float) -> float:
@@ -360,14 +415,6 @@ def _layers(h: float, dz_top: float) -> float:
     if depth <= growing[-1]:
         return float(np.searchsorted(growing, depth) + 1)
     return 5.0 + np.ceil((depth - growing[-1]) / 3.0)
-
-
-def condensation_bytes(n_nodes: int, n_surface: int, n_wall: int) -> int:
-    """Memory the potential-flow condensation of a liquid mesh needs, about: the wall fluxes B_w
-    (n_nodes x n_wall), a level's dense blocks and their Cholesky factor (4 of n_surface^2), its right-hand
-    sides (n_surface x (n_surface + n_wall)) and the condensed energy ((n_wall + n_surface)^2), 8 bytes each."""
-    ns, nw = int(n_surface), int(n_wall)
-    return 8 * (int(n_nodes) * nw + 4 * ns * ns + ns * (ns + nw) + (ns + nw) ** 2)
 
 
 def _volume_constraint(M_full, K_full, c_w, areas, sxyz, axis_xy, h: float, nw: int):

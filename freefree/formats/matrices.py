@@ -188,7 +188,9 @@ def _read_sparse_npz(path: Path, label: str, headers: dict[str, "_NpyHeader"], m
         A = sp.load_npz(path)
         if hasattr(A, "check_format"):      # CSR, CSC, BSR: every index in range, indptr non-decreasing
             A.check_format(full_check=True)
-        return A.tocsr()
+        A = A.tocsr()
+        A.sum_duplicates()                  # entries given twice are their sum (which may overflow: checked after)
+        return A
     except InputError:
         raise
     except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
@@ -354,22 +356,22 @@ def read_csv_text(path: str | os.PathLike, label: str, what: str, max_bytes: int
         raise InputError(f"{label}: not a text CSV file") from None
 
 
-# reading a CSV DOF table takes about this many times its size in memory (its text, numpy's parse, the
-# table and its checks: 750 MB for a 40 MB table of 1.68 M DOF)
-DOF_TABLE_READ_FACTOR = 20
+# reading a CSV DOF table takes at most about this many times its size in memory (its text, the parse, the
+# table and its checks; measured 12x for rows with long coordinates, 26x for short rows such as "7,1,0,0,0",
+# 43x for short rows read by the row reader)
+DOF_TABLE_READ_FACTOR = 45
 
 
 def read_dof_table(path: str | os.PathLike, *, label: str | None = None, max_bytes: Optional[int] = None) -> DofTable:
     """The DOF table of a CSV file, refused (:class:`MatrixTooLarge`) when reading it would need more than the
     memory budget ``max_bytes`` (default ``FREEFREE_MAX_MATRIX_BYTES``): about DOF_TABLE_READ_FACTOR times
     its size."""
-    label = label or Path(path).name
-    path = Path(path)
+    label, path, budget = label or Path(path).name, Path(path), _budget(max_bytes)
     if path.is_file():
         check_bytes(label, f"a CSV DOF table of {path.stat().st_size:,} bytes",
-                    DOF_TABLE_READ_FACTOR * path.stat().st_size, _budget(max_bytes))
-    return DofTable.from_csv_text(read_csv_text(path, label, "DOF table (grid,component,x,y,z)", 2**62),
-                                  source=label)
+                    DOF_TABLE_READ_FACTOR * path.stat().st_size, budget)
+    return DofTable.from_csv_text(read_csv_text(path, label, "DOF table (grid,component,x,y,z)",
+                                                budget // DOF_TABLE_READ_FACTOR), source=label)
 
 
 def write_mtx(path: str | os.PathLike, A) -> None:

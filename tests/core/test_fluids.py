@@ -339,3 +339,15 @@ def test_the_work_estimate_counts_the_mesh_it_will_build():
         nodes, _, per_level, *_ = _tank_mesh(shape, dims_f, h, n_, rho, np.zeros(3))
         assert w.surface_nodes == per_level
         assert 0 <= w.levels - nodes.shape[0] // per_level <= 1, (shape, dims, n)
+
+
+def test_a_liquid_mesh_beyond_the_limits_is_refused_before_it_is_built():
+    """The builder itself refuses (InputError naming the counts) a mesh whose condensation would take more
+    than a liquid may: at once, not after building 365k nodes and 20 GB."""
+    import time
+    from freefree.errors import InputError
+    from freefree.fluids.liquid import rigid_tank_liquid
+    t0 = time.monotonic()
+    with pytest.raises(InputError, match=r"liquid: the liquid mesh gives 364,857 nodes .* use a coarser mesh"):
+        rigid_tank_liquid("cylinder", (1.0, 3.0), 2.0, n=40)
+    assert time.monotonic() - t0 < 1.0

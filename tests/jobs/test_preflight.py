@@ -8,7 +8,7 @@ import time
 import pytest
 
 from cli.validate import write_beam_example
-from jobs.preflight import LocalCatalog, PreflightError, check_dofs, check_spec
+from jobs.preflight import LocalCatalog, PreflightError, check_dofs, check_liquid_mesh, check_spec
 from schemas.spec import parse_spec
 
 
@@ -68,7 +68,7 @@ def liquid_spec(shape, dims, mesh, fill_height=2.0):
 
 
 def test_a_liquid_mesh_beyond_the_work_limit_is_refused_naming_the_finest_within_it(tmp_path):
-    """A cylinder at mesh 40 would take about 3.5e13 operations (some twenty minutes); refused at once with
+    """A cylinder at mesh 40 would take about 6.5e13 operations (some twenty minutes); refused at once with
     the finest mesh that fits (30), as is a box of absurd aspect, whose mesh would not even fit in memory;
     the default meshes and a box at mesh 40 pass."""
     from freefree.fluids.liquid import condensation_work
@@ -82,7 +82,25 @@ def test_a_liquid_mesh_beyond_the_work_limit_is_refused_naming_the_finest_within
     for shape, dims, mesh in (("cylinder", [1.0, 3.0], None), ("box", [1.0, 1.0, 3.0], None),
                               ("box", [1.0, 1.0, 3.0], 40), ("cylinder", [1.0, 3.0], 30)):
         check_spec(liquid_spec(shape, dims, mesh), catalog, 1000)
-    assert condensation_work("cylinder", [1.0, 3.0], 2.0, 31).operations > 5e12
+    assert condensation_work("cylinder", [1.0, 3.0], 2.0, 31).too_large
+    # no mesh given: the message says so, and finds the finest that fits from the default down
+    with pytest.raises(PreflightError, match=r"liquid.mesh: the default gives .* use mesh [2-9] or coarser"):
+        check_spec(liquid_spec("box", [100.0, 1.0, 3.0], None), catalog, 1000)
+    # a tank of absurd proportions is too large at every mesh
+    with pytest.raises(PreflightError, match=r"even mesh 2 is too large"):
+        check_spec(liquid_spec("box", [1e-4, 1e-4, 1e4], 2, fill_height=1e4), catalog, 1000)
+
+
+def test_a_wall_mesh_liquid_counts_its_wall_columns():
+    """On a wall mesh the w set has 3 columns per wet wall node, which the work counts: a box at mesh 30 is
+    refused there (3.2e13 operations, 26 GiB) though it passes on one grid (6 columns)."""
+    rigid = liquid_spec("box", [1.0, 1.0, 3.0], 30)
+    check_liquid_mesh(rigid)
+    wall = parse_spec({"type": "liquid", "name": "tank", "liquid": {
+        "shape": "box", "dims": [1.0, 1.0, 3.0], "fill_height": 2.0, "density": 1000, "gravity": 9.81, "mesh": 30,
+        "on_wall_mesh": {"dof_table": {"id": "mat_walls"}}, "erd_point": [0, 0, 0]}})
+    with pytest.raises(PreflightError, match=r"wall columns .* use mesh \d+ or coarser"):
+        check_liquid_mesh(wall)
 
 
 
@@ -92,13 +110,15 @@ def test_a_liquid_mesh_beyond_the_work_limit_is_refused_naming_the_finest_within
     (("frf", "frequencies", "stop"), 1e300, "less than or equal to 1000000"),
     (("frf", "frequencies", "values"), [1.0, -2.0], "greater than or equal to 0"),
     (("frf", "excitation", 0, "amplitude"), 1e308, "less than or equal to 100000000000000000000"),
+    (("frf", "damping", "modal"), 1e300, "less than or equal to 10"),
+    (("erd", "point"), [1e300, 0.0, 0.0], "less than or equal to 1000000"),
 ])
 def test_numbers_far_outside_a_structures_range_are_refused_naming_the_field(beam, where, value, message):
     """Finite but absurd values (a rigid tolerance that would type every pendulum mode rigid, frequencies
     whose squares overflow, an excitation whose response does) are refused by the spec, naming the field."""
     from pydantic import ValidationError
     spec = json.loads(json.dumps(beam[1]))
-    spec["frf"] = {"frequencies": {"start": 1.0, "stop": 100.0, "count": 10},
+    spec["frf"] = {"frequencies": {"start": 1.0, "stop": 100.0, "count": 10}, "damping": {"modal": 0.01},
                    "excitation": [{"dof": [11, 2], "amplitude": 1.0}], "outputs": [{"name": "a", "dof": [11, 2]}]}
     node = spec
     for key in where[:-1]:
@@ -117,3 +137,14 @@ def test_a_tank_beyond_the_physical_range_is_refused_by_the_spec():
             parse_spec({"type": "liquid", "name": "t", "liquid": {
                 "shape": "cylinder", "dims": dims, "fill_height": 1.0, "density": density, "gravity": gravity,
                 "on_grid": {"grid": 1, "position": [0, 0, 0]}}})
+
+
+def test_a_spec_error_echoes_at_most_a_line_of_an_unknown_key(beam):
+    from schemas.spec_errors import spec_errors_message
+    from pydantic import ValidationError
+    spec = json.loads(json.dumps(beam[1]))
+    spec["eigen"]["k" * 1_000_000] = 1
+    with pytest.raises(ValidationError) as err:
+        parse_spec(spec)
+    message = spec_errors_message(err.value.errors())
+    assert "unknown field" in message and len(message) < 400

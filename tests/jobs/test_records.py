@@ -136,3 +136,26 @@ def test_listing_reads_newest_first_with_total_and_status(store_factory):
     assert total == 1 and recs[0]["id"] == ids[1]
     assert st.active_jobs("alice") == 5 and st.active_jobs("bob") == 1
     assert ago(10) < now()
+
+
+def test_what_a_terminated_cancelled_job_left_is_dropped(store_factory, tmp_path):
+    """A cancelled job whose worker process was terminated never ran its own clean-up: its partial results,
+    mode shapes, work folder and the matrices a liquid or reduce job stored go (and nothing of another job)."""
+    from jobs.lifecycle import drop_unfinished_files
+    st = store_factory()
+    spec = {"type": "liquid", "name": "t"}
+    rec = st.create_job("alice", spec)
+    other = st.create_job("alice", spec)
+    for jid in (rec["id"], other["id"]):
+        st.put_partial(jid, 0, {"partial": 1}, "cases")
+        st.put_shapes(jid, 0, b"x")
+        (st.uploads / f"{jid}.out").mkdir()
+        src = tmp_path / f"{jid}.npy"
+        src.write_bytes(b"\x93NUMPY")
+        st.add_matrix("alice", {"name": "m", "stored_format": "npy", "source_job": jid}, src, move=True)
+    drop_unfinished_files(st, st.get_job(rec["id"]))
+    assert st.get_partial(rec["id"], 0, "cases") is None and st.shapes_path(rec["id"], 0) is None
+    assert not (st.uploads / f"{rec['id']}.out").exists()
+    assert st.drop_job_matrices("alice", rec["id"]) == 0
+    assert st.get_partial(other["id"], 0, "cases") == {"partial": 1} and st.shapes_path(other["id"], 0)
+    assert (st.uploads / f"{other['id']}.out").is_dir() and st.drop_job_matrices("alice", other["id"]) == 1
