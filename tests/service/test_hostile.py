@@ -92,6 +92,10 @@ def non_finite_matrices(folder: Path) -> dict[str, tuple[Path, str]]:
     npz = folder / "nan.npz"
     sp.save_npz(npz, sp.csr_matrix(([1.0, np.nan, 2.0], ([0, 1, 2], [0, 2, 2])), shape=(3, 3)))
     out["npz"] = (npz, "contains NaN at row 2, column 3")
+    twice = folder / "twice.npz"                     # one entry given twice: its sum overflows
+    sp.save_npz(twice, sp.csr_matrix((np.array([1e308, 1e308]), np.array([0, 0]), np.array([0, 2, 2])),
+                                     shape=(2, 2)), compressed=False)
+    out["npz, duplicates"] = (twice, "contains Inf at row 1, column 1")
     op4 = folder / "nan.op4"
     op4.write_text("       2       2       1       2KAA     1P,5E16.9\n       1       1       2\n"
                    " 1.000000000E+00             NaN\n       2       1       2\n"
