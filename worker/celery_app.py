@@ -77,7 +77,7 @@ def job_stopper(app: Celery) -> Callable[[Store, dict], None]:
     with ``terminate`` (SIGTERM to the pool process running one, which its pool replaces), so that the
     worker is free at once rather than when the job's work would have reached its next progress report (a
     liquid's condensation or an eigen solve reports none for minutes); STOP_GRACE_SECONDS later the files
-    such a process left are dropped (:func:`jobs.execute.drop_unfinished_files`). A process killed so is
+    such a process left are dropped (:func:`jobs.lifecycle.drop_unfinished_files`). A process killed so is
     one of the crashes the store is written to survive; a message of the job delivered later runs nothing
     (the record says cancelled, and the workers drop revoked ids). A broker that cannot broadcast leaves the
     job to stop at its next progress report, which cleans up after itself.
