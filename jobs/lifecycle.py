@@ -143,12 +143,13 @@ def fail(store: Store, job_id: str, code: str, message: str) -> str:
     return done.record["status"] if done.record else "unknown"
 
 
-def cancel(store: Store, job_id: str) -> Optional[dict]:
-    """Cancel a queued or running job (a running one stops at its next progress report); the record as
-    it stands (a finished job is left as it is)."""
+def cancel(store: Store, job_id: str) -> Changed:
+    """Cancel a queued or running job (a running one stops at its next progress report, or when its
+    processes are terminated); the record as it stands (a finished job is left as it is) and whether this
+    call cancelled it."""
     return store.change_job(job_id, Change(ACTIVE, {
         "status": JobStatus.CANCELLED.value, "finished_at": now(),
-        "error": {"code": "cancelled", "message": "cancelled by the client"}})).record
+        "error": {"code": "cancelled", "message": "cancelled by the client"}}))
 
 
 def drop_unfinished_files(store: Store, rec: dict) -> None:

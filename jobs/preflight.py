@@ -118,8 +118,9 @@ class LocalCatalog:
 def check_liquid_mesh(spec: JobSpec) -> None:
     """A liquid job whose mesh would be too large or too slow to condense
     (:attr:`freefree.fluids.liquid.CondensationWork.too_large`, a wall mesh's wall columns counted) is
-    refused, naming the finest mesh within the limits. A beam tank's wall columns (6 per beam
-    node in the tank) are counted when its beam is read; the builder checks them again before it builds."""
+    refused, naming the finest mesh within the limits. A beam tank's wall columns (6 per beam node in the
+    tank) are known only once its beam is read: the builder counts them before it makes the wall fluxes, and
+    such a job fails then (invalid_input) rather than at submission."""
     q = spec.liquid
 
     def work(n: int | None):

@@ -361,13 +361,14 @@ def get_shapes(job_id: str, request: Request, case: Optional[str] = Query(None, 
 def cancel_job(job_id: str, request: Request, background: BackgroundTasks, who: str = Depends(principal),
                st: Store = Depends(store)):
     _owned(st, job_id, who)
-    rec = lifecycle.cancel(st, job_id)
+    changed = lifecycle.cancel(st, job_id)
+    rec = changed.record
     if rec is None:                             # its record went (retention) between the two reads
         raise not_found("job", job_id)
-    if rec["status"] == JobState.CANCELLED.value:  # the processes computing it end now, after the answer
-        background.add_task(request.app.state.stop_job, st, rec)
     if rec.get("notify_state") == "pending":     # its webhook, after the answer (the sweeper if this dies)
         background.add_task(webhooks.deliver_quietly, st, request.app.state.settings, job_id)
+    if changed.applied:                          # the processes computing it end now, after the answer
+        background.add_task(request.app.state.stop_job, st, rec)
     if rec["status"] in (JobState.SUCCEEDED.value, JobState.FAILED.value):
         raise ApiError(409, "already_finished", f"job {job_id} has {rec['status']} already")
     return public(rec)

@@ -159,8 +159,11 @@ def section_gravity_stiffness(span: BeamSpan, z_bottom: float, z_surface: float,
         wq = 0.5 * (z2 - z1) * gw
         q, dq = span.rows(zq)
         for k in range(zq.size):
-            ax, ay, az, tx, ty, tz = q[k]
-            _, _, daz, dtx, dty, dtz = dq[k]
+            # a point's rows are nonzero on its element's two nodes only: the Hessian is built on those
+            # columns (12), not on the whole w set, which made K_phi cost (6 S)^2 per point for S beam nodes
+            cols = np.flatnonzero(np.any(q[k] != 0, axis=0) | np.any(dq[k] != 0, axis=0))
+            ax, ay, az, tx, ty, tz = q[k][:, cols]
+            _, _, daz, dtx, dty, dtz = dq[k][:, cols]
             s = zq[k] - z_surface
             th_r = tx * Ae[0] + ty * Ae[1]                     # int (theta_h . r) dA, a row
             dth_r = dtx * Ae[0] + dty * Ae[1]
@@ -168,7 +171,7 @@ def section_gravity_stiffness(span: BeamSpan, z_bottom: float, z_surface: float,
             Hk += area * _sym(daz, az) + _sym(daz, tx * Ae[1] - ty * Ae[0]) + _sym(az, dtx * Ae[1] - dty * Ae[0])
             Hk += Jyy * _sym(dtx, tx) - Jxy * (_sym(dtx, ty) + _sym(dty, tx)) + Jxx * _sym(dty, ty)
             Hk += 0.5 * _sym(tz, th_r)
-            K += wq[k] * Hk
+            K[np.ix_(cols, cols)] += wq[k] * Hk
     K = rho * g * K
     return 0.5 * (K + K.T)
 

@@ -365,12 +365,14 @@ def _work(per_level: float, levels: float, wall_nodes: float, n_wall: float) -> 
     """The cost of a level-by-level condensation (:func:`elements._condensed_energy`) of ``levels`` levels of
     m = ``per_level`` nodes with nw = ``n_wall`` wall columns: per level a Cholesky factor of the dense m x m
     block (m^3 / 3), solves with m + nw right-hand sides (2 m^2 (m + nw)), the next level's update
-    (2 m^3 + 2 m^2 nw) and the wall block's (2 m nw^2): L (4.33 m^3 + 4 m^2 nw + 2 m nw^2). Memory: B_w and
-    the wall motion it is made from (about 4 n_nodes nw), a level's blocks and factor, the condensed energy."""
+    (2 m^3 + 2 m^2 nw) and the wall block's (2 m nw^2): L (4.33 m^3 + 4 m^2 nw + 2 m nw^2); then the volume
+    constraint's two dense products T' A T on the N = nw + m coordinates (4 N^3). Memory: B_w and the wall
+    motion it is made from (about 4 n_nodes nw), a level's blocks and factor, and the volume constraint's
+    dense N x N matrices (about 8 of them)."""
     m, L, nw = (min(float(v), COUNT_CAP) for v in (per_level, levels, n_wall))
-    nodes = m * L
-    ops = L * ((1.0 / 3.0 + 4.0) * m ** 3 + 4.0 * m * m * nw + 2.0 * m * nw * nw)
-    mem = 8.0 * (4.0 * nodes * nw + 4.0 * m * m + m * (m + nw) + (m + nw) ** 2)
+    nodes, n_coords = m * L, m + nw
+    ops = L * ((1.0 / 3.0 + 4.0) * m ** 3 + 4.0 * m * m * nw + 2.0 * m * nw * nw) + 4.0 * n_coords ** 3
+    mem = 8.0 * (4.0 * nodes * nw + 4.0 * m * m + m * (m + nw) + 8.0 * n_coords ** 2)
     return CondensationWork(int(nodes), int(m), int(L), int(min(wall_nodes, COUNT_CAP)), int(nw), ops,
                             int(min(mem, 2.0 ** 62)))
 

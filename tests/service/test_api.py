@@ -287,3 +287,13 @@ def test_cancelling_a_running_job_frees_its_worker_at_once(make_client, redis_wo
     assert wait_job(c, quick, timeout=90)["status"] == "succeeded"
     assert time.monotonic() - t0 < 15, time.monotonic() - t0
     assert c.get(f"/v1/jobs/{jid}").json()["status"] == "cancelled"
+
+
+def test_a_job_is_stopped_once_however_often_it_is_cancelled(make_client, beam_spec):
+    c = make_client(queue="idle")
+    stopped = []
+    c.app.state.stop_job = lambda st, rec: stopped.append(rec["id"])
+    jid = c.post("/v1/jobs", json=upload_spec(c, beam_spec)).json()["id"]
+    for _ in range(3):
+        assert c.post(f"/v1/jobs/{jid}/cancel").json()["status"] == "cancelled"
+    assert stopped == [jid]
