@@ -35,18 +35,20 @@ def check_square(A, name: str, n: int | None = None) -> None:
         raise InputError(f"{name}: size {shape[0]} x {shape[1]} does not match the DOF table's {n} DOF")
 
 
-def check_finite(A, name: str) -> None:
+def check_finite(A, name: str, row_offset: int = 0) -> None:
+    """An InputError naming the first entry of A that is not a finite number (its row counted from
+    ``row_offset``: A a block of rows of a larger matrix)."""
     data = A.data if sp.issparse(A) else np.asarray(A)
     if not np.all(np.isfinite(data)):
         bad = "NaN" if np.any(np.isnan(data)) else "Inf"
         if sp.issparse(A):
             coo = A.tocoo()
             k = int(np.flatnonzero(~np.isfinite(coo.data))[0])
-            where = f"row {int(coo.row[k]) + 1}, column {int(coo.col[k]) + 1}"
+            i, j = int(coo.row[k]), int(coo.col[k])
         else:
-            i, j = np.argwhere(~np.isfinite(np.asarray(A)))[0]
-            where = f"row {i + 1}, column {j + 1}"
-        raise InputError(f"{name}: contains {bad} at {where}; expected finite numbers")
+            i, j = (int(v) for v in np.argwhere(~np.isfinite(np.asarray(A)))[0])
+        raise InputError(f"{name}: contains {bad} at row {row_offset + i + 1}, column {j + 1}; expected finite "
+                         "numbers")
 
 
 def asymmetry(A) -> float:

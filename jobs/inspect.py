@@ -65,14 +65,14 @@ def _dense_scan(A, label: str) -> tuple[int, float]:
     """nnz and asymmetry max |A - A'| / max |A| of a dense matrix (inf if not square), in row blocks (no
     full-size temporaries); an InputError naming the first entry that is not a finite number."""
     import numpy as np
+
+    from freefree.checks import check_finite
     m, n = A.shape
     rows = max(1, _BLOCK_ENTRIES // max(n, 1))
     nnz, scale = 0, 0.0
     for i in range(0, m, rows):
         blk = A[i:i + rows]
-        if not np.all(np.isfinite(blk)):
-            r, c = np.argwhere(~np.isfinite(blk))[0]
-            _refuse_non_finite(label, blk[r, c], i + int(r), int(c))
+        check_finite(blk, label, row_offset=i)
         nnz += int(np.count_nonzero(blk))
         if blk.size:
             scale = max(scale, float(np.max(np.abs(blk))))
@@ -96,22 +96,14 @@ def _sparse_asymmetry(A) -> float:
     return float(abs(D).max() if D.nnz else 0.0) / float(scale)
 
 
-def _refuse_non_finite(label: str, value, row: int, col: int) -> None:
-    import numpy as np
-    what = "NaN" if np.isnan(value) else "Inf"
-    raise InputError(f"{label}: contains {what} at row {row + 1}, column {col + 1}; a matrix holds finite numbers")
-
-
 def describe(A, label: str) -> dict:
     """What an upload's listing says of a matrix (shape, nnz, dtype, symmetry); an InputError naming the
     first entry that is not a finite number (NaN, Inf, or a value beyond double precision read as Inf)."""
-    import numpy as np
     import scipy.sparse as sp
+
+    from freefree.checks import check_finite
     if sp.issparse(A):
-        if not np.all(np.isfinite(A.data)):
-            coo = A.tocoo()
-            k = int(np.flatnonzero(~np.isfinite(coo.data))[0])
-            _refuse_non_finite(label, coo.data[k], int(coo.row[k]), int(coo.col[k]))
+        check_finite(A, label)
         nnz, asym = int(A.nnz), _sparse_asymmetry(A)
     else:
         nnz, asym = _dense_scan(A, label)

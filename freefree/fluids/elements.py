@@ -49,7 +49,11 @@ def _point(name: str, value, who: str = "rigid_tank_liquid", size: int = 3) -> n
 
 
 # ---- meshes ---------------------------------------------------------------------------------------
-def _z_levels(h: float, dz_top: float, ratio: float = 1.25, dz_max_factor: float = 3.0) -> np.ndarray:
+Z_GROWTH = 1.25          # the vertical mesh's layers grow by this downwards from the free surface ...
+Z_MAX_FACTOR = 3.0       # ... to at most this many times the surface layer
+
+
+def _z_levels(h: float, dz_top: float, ratio: float = Z_GROWTH, dz_max_factor: float = Z_MAX_FACTOR) -> np.ndarray:
     """Node heights 0..h, finest (dz_top) at the free surface, growing by ``ratio`` downwards."""
     steps = []
     total, dz = 0.0, dz_top

@@ -86,8 +86,9 @@ from ..dofsets import DofTable
 from ..errors import InputError
 from ..factor import check_memory
 from ..formats.limits import default_max_matrix_bytes
-from .elements import (_boundary_faces, _box_mesh, _condensed_energy, _cylinder_mesh, _face_quadrature, _integer,
-                       _laplacian, _point, _positive, rigid_columns, rotation_gravity_stiffness)
+from .elements import (Z_GROWTH, Z_MAX_FACTOR, _boundary_faces, _box_mesh, _condensed_energy, _cylinder_mesh,
+                       _face_quadrature, _integer, _laplacian, _point, _positive, rigid_columns,
+                       rotation_gravity_stiffness)
 
 
 @dataclass
@@ -410,13 +411,13 @@ def mesh_work(nodes: np.ndarray, per_level: int, n_wall: int) -> CondensationWor
 
 def _layers(h: float, dz_top: float) -> float:
     """How many element layers :func:`elements._z_levels` gives a depth h (finest, dz_top, at the surface,
-    growing by 1.25 to at most 3 dz_top): five growing layers (8.21 dz_top in all), then layers of 3 dz_top
-    (within one of the exact count)."""
-    depth = min(h / dz_top, 3.0 * COUNT_CAP) if dz_top > 0 else 3.0 * COUNT_CAP
-    growing = np.cumsum([1.0, 1.25, 1.5625, 1.953125, 2.44140625])
+    growing by Z_GROWTH to at most Z_MAX_FACTOR dz_top): the growing layers (five, 8.21 dz_top in all), then
+    layers of Z_MAX_FACTOR dz_top (within one of the exact count)."""
+    depth = min(h / dz_top, Z_MAX_FACTOR * COUNT_CAP) if dz_top > 0 else Z_MAX_FACTOR * COUNT_CAP
+    growing = np.cumsum(Z_GROWTH ** np.arange(int(np.ceil(np.log(Z_MAX_FACTOR) / np.log(Z_GROWTH)))))
     if depth <= growing[-1]:
         return float(np.searchsorted(growing, depth) + 1)
-    return 5.0 + np.ceil((depth - growing[-1]) / 3.0)
+    return growing.size + np.ceil((depth - growing[-1]) / Z_MAX_FACTOR)
 
 
 def _volume_constraint(M_full, K_full, c_w, areas, sxyz, axis_xy, h: float, nw: int):
